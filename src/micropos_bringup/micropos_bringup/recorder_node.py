@@ -19,9 +19,11 @@ What is written: one channel per topic with the publishers' offered QoS and type
 bytes as received, log time = receive time (the middleware's reception timestamp), publish time = the
 sender's source timestamp, MCAP sequence = the publication sequence number (low 32 bits).
 
-Speed: the subscription callback takes every message waiting on every recorded topic (``take_message``, the
-executor's own call) and appends ``(topic, bytes, message info)`` to a queue; a writer thread does the
-bookkeeping and the writing, so chunk compression and ``fsync`` never hold up the reception.
+Speed: no executor runs the recorded subscriptions. A recording thread sweeps them: it takes what waits on each
+(``take_message``, the executor's own call, at most the subscription depth per sweep), counts, dates and writes
+it, and sleeps ``POLL_S`` (2 ms) after a sweep that found nothing. The executor thread only discovers topics,
+serves parameters and reports. Messages wait in the middleware's history (``queue_depth`` per topic) while a
+chunk is compressed or synced.
 
 Losses: each DDS publisher numbers its messages; a gap in a publisher's numbers is a lost message. Losses are
 reported on /diagnostics (ERROR, "recorder: messages lost") at most once a second, in the log at close, and in
@@ -33,19 +35,19 @@ Without publisher GIDs in the message info (older rclpy releases) only topics wi
 the others are named in ``micropos_recorder_unchecked_topics``.
 
 Stopping: SIGINT or SIGTERM shut the rclpy context down (micropos_common.lifecycle.run); ``close()`` then runs
-on the main thread: it takes what is still waiting in the subscriptions, stops the writer thread once the
-backlog is written and finishes the bag (summary, footer, metadata.yaml).
+on the main thread: it stops the recording thread after one last sweep (what the middleware received is
+written) and finishes the bag (summary, footer, metadata.yaml).
 """
 
 from __future__ import annotations
 
-import collections
 import importlib
 import sys
 import threading
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -67,8 +69,9 @@ from micropos_common.diagnostics import ERROR, Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
 
-IDLE_POLL_S = 0.005
-"""The writer thread looks at an empty queue this often (s): batches of ~100 messages at 20 kHz, little idle CPU."""
+POLL_S = 0.002
+"""After a sweep that found nothing the recording thread sleeps this long (s): at 1 kHz steps a sweep takes about
+twenty messages; an idle sweep of 14 topics costs some 50 us, so idling costs about 2 % of a core."""
 _RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
 _DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": DurabilityPolicy.VOLATILE}
 
@@ -84,6 +87,28 @@ class _RecordingBag(BagWriter):
         if extra:
             meta["custom_data"] = {**(meta["custom_data"] or {}), **extra}
         return meta
+
+
+class _TakenByTheRecordingThread(CallbackGroup):
+    """The callback group of the recorded subscriptions: no executor runs it (``can_execute`` is always False).
+
+    The SingleThreadedExecutor then leaves these subscriptions out of its wait set, and the recording thread
+    takes their messages itself (``take_message``): the executor's cost per wake-up (wait set, task, about 80 us,
+    several times a take) is not paid per message, nor per step.
+    """
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        return None
+
+
+def _never_called(*_args) -> None:
+    """The recorded subscriptions' callback, which no executor calls (see :class:`_TakenByTheRecordingThread`)."""
 
 
 class _Topic:
@@ -119,7 +144,9 @@ def _kind(type_name: str, msg_type) -> str:
 
 class RecorderNode(Node):
 
-    # take_message draining inside callbacks needs the SingleThreadedExecutor (micropos_common.lifecycle)
+    # The recorded subscriptions are in a callback group that the SingleThreadedExecutor honours (it leaves them
+    # out of its wait set); the EventsExecutor of these wheels also fails every callback that takes a message
+    # info (SystemError, docs/TRANSPORT.md). micropos_common.lifecycle gives a node's EXECUTOR precedence.
     EXECUTOR = "single"
     def __init__(self):
         super().__init__("recorder")
@@ -151,6 +178,7 @@ class RecorderNode(Node):
         self.diag = Diagnostics(self, "recorder")
         self.recorded: dict[str, _Topic] = {}
         self._sweep_list: list[_Topic] = []
+        self._recorded_group = _TakenByTheRecordingThread()
         self.refused: set[str] = set()
         self.losses = LossCounter()
         self.max_backlog_seen = 0
@@ -158,7 +186,6 @@ class RecorderNode(Node):
         self.last_write_error = ""
         self._reported_lost = 0
         self._reported_errors = 0
-        self._queue: collections.deque = collections.deque()
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
         self._closed = False
@@ -173,7 +200,7 @@ class RecorderNode(Node):
             raise StartupError(f"bag_dir: {exc}") from exc
         self.sim = SimTime()
         try:
-            self._thread = threading.Thread(target=self._write_loop, name="bag writer", daemon=True)
+            self._thread = threading.Thread(target=self._record_loop, name="recording", daemon=True)
             self._thread.start()
             wall = Clock(clock_type=ClockType.STEADY_TIME)
             self.discovery_timer = self.create_timer(self.discovery_period_s, self.discover, clock=wall)
@@ -230,90 +257,89 @@ class RecorderNode(Node):
         topic = _Topic(name, type_name, msg_type, _kind(type_name, msg_type))
         topic.single_publisher = len(infos) <= 1
         topic.depth = q["depth"]
-        topic.sub = self.create_subscription(msg_type, name, self._callback(topic), qos, raw=True)
+        topic.sub = self.create_subscription(msg_type, name, _never_called, qos, raw=True,
+                                             callback_group=self._recorded_group)
         self.recorded[name] = topic
         self._sweep_list = list(self.recorded.values())
         self.get_logger().info(f"recording {name} [{type_name}] ({q['reliability']}, {q['durability']}, "
                                f"depth {q['depth']})")
 
-    def _callback(self, topic: _Topic):
-        """The subscription callback: queue this message, then sweep every recorded topic (:meth:`_take_waiting`).
+    # -- recording (recording thread) -----------------------------------------------------------------
+    def _record_loop(self) -> None:
+        """Take what waits on every recorded topic and write it; sleep ``POLL_S`` after a sweep that found nothing.
 
-        One executor wake-up thus serves all topics: the executor's own cost per callback (wait set, task;
-        ~80 us, several times a take) is paid once per sweep instead of once per message.
+        Runs until ``close()`` sets the stop event, then sweeps once more, so nothing the middleware received
+        before the stop is left behind. Closes the open chunk after ``chunk_interval_s`` of idleness.
         """
-        append = self._queue.append
-        sweep = self._take_waiting
-
-        def on_message(data: bytes, info: dict) -> None:
-            append((topic, data, info))
-            sweep()
-
-        return on_message
-
-    def _take_waiting(self) -> None:
-        """Queue what waits on each recorded topic, at most its subscription depth per topic and call."""
-        append = self._queue.append
-        for topic in self._sweep_list:
-            handle = topic.sub.handle
-            with handle:
-                take = handle.take_message
-                msg_type = topic.msg_type
-                for _ in range(topic.depth):
-                    taken = take(msg_type, True)
-                    if taken is None:
-                        break
-                    append((topic, *taken))
-
-    # -- writing (writer thread) -----------------------------------------------------------------------
-    def _write_loop(self) -> None:
-        queue = self._queue
-        write = self.bag.write
-        losses = self.losses
-        sim = self.sim if self.record_sim_time else None
         period = self.chunk_interval_s
         dirty = False
         last_flush = time.monotonic()
         while True:
-            try:
-                topic, data, info = queue.popleft()
-            except IndexError:
-                if self._stop.is_set():
-                    return
-                if dirty and time.monotonic() - last_flush >= period:
-                    self._flush()
-                    dirty, last_flush = False, time.monotonic()
-                time.sleep(IDLE_POLL_S)
+            stopping = self._stop.is_set()
+            taken = self._sweep()
+            if taken:
+                dirty = True
+                self.max_backlog_seen = max(self.max_backlog_seen, taken)
                 continue
-            self.max_backlog_seen = max(self.max_backlog_seen, len(queue))
-            sequence = info.get("publication_sequence_number")
-            if sequence is not None:
-                gid = info.get("publisher_gid")
-                if gid is not None:
-                    losses.observe(topic.name, gid["data"], sequence)
-                elif topic.single_publisher:
-                    losses.observe(topic.name, topic.name, sequence)
-                else:
-                    topic.checked = False
+            if stopping:
+                return
+            if dirty and time.monotonic() - last_flush >= period:
+                self._flush()
+                dirty, last_flush = False, time.monotonic()
+            time.sleep(POLL_S)
+
+    def _sweep(self) -> int:
+        """Take and write what waits on each recorded topic (at most its subscription depth); the number taken."""
+        count = 0
+        for topic in self._sweep_list:
+            batch = []
+            try:
+                handle = topic.sub.handle
+                with handle:
+                    take = handle.take_message
+                    msg_type = topic.msg_type
+                    for _ in range(topic.depth):
+                        taken = take(msg_type, True)
+                        if taken is None:
+                            break
+                        batch.append(taken)
+            except Exception as exc:  # noqa: BLE001 - a handle destroyed at shutdown: nothing more to take
+                self.last_write_error = f"{topic.name}: could not take: {exc}"
+            for data, info in batch:
+                self._write(topic, data, info)
+            count += len(batch)
+        return count
+
+    def _write(self, topic: _Topic, data: bytes, info: dict) -> None:
+        """Count losses from the publication sequence numbers, date the message and write it to the bag."""
+        losses = self.losses
+        sim = self.sim if self.record_sim_time else None
+        sequence = info.get("publication_sequence_number")
+        if sequence is not None:
+            gid = info.get("publisher_gid")
+            if gid is not None:
+                losses.observe(topic.name, gid["data"], sequence)
+            elif topic.single_publisher:
+                losses.observe(topic.name, topic.name, sequence)
             else:
                 topic.checked = False
-            log_ns = info["received_timestamp"] or time.time_ns()
-            pub_ns = info["source_timestamp"] or log_ns
-            if sim is None:
-                sim_ns = None
-            elif topic.kind == "stamped":
-                sim_ns = sim.of_stamped(data)
-            elif topic.kind == "clock":
-                sim_ns = sim.of_clock(data)
-            else:
-                sim_ns = sim.of_other(data)
-            try:
-                write(topic.name, data, log_ns, pub_ns, sim_ns, sequence=mcap_sequence(sequence))
-            except (BagWriteError, OSError) as exc:
-                self.write_errors += 1
-                self.last_write_error = f"{topic.name}: {exc}"
-                continue
-            dirty = True
+        else:
+            topic.checked = False
+        log_ns = info["received_timestamp"] or time.time_ns()
+        pub_ns = info["source_timestamp"] or log_ns
+        if sim is None:
+            sim_ns = None
+        elif topic.kind == "stamped":
+            sim_ns = sim.of_stamped(data)
+        elif topic.kind == "clock":
+            sim_ns = sim.of_clock(data)
+        else:
+            sim_ns = sim.of_other(data)
+        try:
+            self.bag.write(topic.name, data, log_ns, pub_ns, sim_ns, sequence=mcap_sequence(sequence))
+        except (BagWriteError, OSError) as exc:
+            self.write_errors += 1
+            self.last_write_error = f"{topic.name}: {exc}"
 
     def _flush(self) -> None:
         try:
@@ -346,16 +372,6 @@ class RecorderNode(Node):
             self.diag.reject("write failed", f"{self.write_errors} writes failed; last: {self.last_write_error}",
                              ERROR)
 
-    def _take_remaining(self) -> None:
-        """Queue the messages the middleware received but the executor did not hand out before the stop."""
-        for topic in list(self.recorded.values()):
-            try:
-                with topic.sub.handle:
-                    while (taken := topic.sub.handle.take_message(topic.msg_type, True)) is not None:
-                        self._queue.append((topic, *taken))
-            except Exception as exc:  # noqa: BLE001 - a destroyed handle or context: nothing more to take
-                print(f"recorder: could not take the rest of {topic.name}: {exc}", file=sys.stderr, flush=True)
-
     def close(self) -> None:
         """Write the backlog, finish the bag and say what was recorded and what was lost (idempotent)."""
         if self._closed:
@@ -363,8 +379,7 @@ class RecorderNode(Node):
         self._closed = True
         if self.bag is None:
             return
-        self._take_remaining()
-        self._stop.set()
+        self._stop.set()  # the recording thread sweeps once more, then ends
         if self._thread is not None:
             self._thread.join()
         lost = self.lost()

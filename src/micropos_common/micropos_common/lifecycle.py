@@ -86,9 +86,9 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, name: str 
                 StartupError) as exc:
             print(f"{name}: refused to start: {exc}", file=sys.stderr, flush=True)
             return 2
-        # A node may ask for its executor (the recorder drains its subscriptions with take_message, which the
-        # EventsExecutor does not allow); MICROPOS_EXECUTOR overrides for every node.
-        executor = make_executor(os.environ.get("MICROPOS_EXECUTOR") or getattr(node, "EXECUTOR", None))
+        # A node may require its executor (the recorder needs one that honours callback groups, so that its recorded
+        # subscriptions stay out of the wait set); MICROPOS_EXECUTOR chooses for every other node.
+        executor = make_executor(getattr(node, "EXECUTOR", None) or os.environ.get("MICROPOS_EXECUTOR"))
         executor.add_node(node)
         _spin(executor, node)
     except KeyboardInterrupt:
