@@ -60,8 +60,10 @@ class Rig:
     """Geometry + arm (+ sensor and estimator) + ideal table around one CentringController."""
 
     def __init__(self, offset=(0.0, 0.0), kind="rotating-stylus", *, params=None, start_xy=None, preset=None,
-                 seed=0, move_steps=200, orientation=0.3, **controller_kwargs):
+                 seed=0, move_steps=200, orientation=0.3, state_every=1, **controller_kwargs):
         p = params or params_with(kind)
+        self.state_every = state_every   # in HOLD the controllers send their state every this many steps
+        self.last_mode = [None, None]
         self.params = p
         self.geometry = MachineGeometry(p)
         self.geometry.set_part_pose(orientation, *offset)
@@ -127,6 +129,9 @@ class Rig:
             m = mode if mode is not None else (MODE_APPROACH if self.move else MODE_HOLD)
             ref = self.ref[i] if reference is None else reference[i]
             pos = self.pos[i] if position is None else position[i]
+            if m == MODE_HOLD and m == self.last_mode[i] and k % self.state_every:
+                continue
+            self.last_mode[i] = m
             self.handle(self.cc.axis_state(a, k, ref, pos, m, fault))
         self.s = self.arm.step(self.s, q)
         if self.move is not None:
@@ -381,6 +386,26 @@ def test_measurement_waits_for_the_acknowledged_set_point_settle_and_dwell():
     sent = rig.setpoints[0][0]
     second = [s.step for s in rig.statuses if s.state == STATE_MEASURING and "cycle 2" in s.message]
     assert second and second[0] >= sent + ack_after + 20 + 200 - 1
+    assert rig.done.success
+
+
+def test_settling_counts_steps_not_states_when_the_controllers_send_their_state_less_often():
+    # The controllers send their state every 10th step while they hold. Settled means settle_samples consecutive
+    # *steps* in the band (20 ms), not settle_samples states (which would take 200 ms here).
+    ack_after = 700
+
+    def hook(rig):
+        if rig.setpoints and rig.k - rig.setpoints[0][0] < ack_after:
+            return {"reference": tuple(rig.geometry.centring_point), "mode": MODE_HOLD}
+        return None
+
+    rig = Rig((1e-4, 0.0), settle_samples=20, dwell_s=0.2, state_every=10).run(hook=hook)
+    sent = rig.setpoints[0][0]
+    second = [s.step for s in rig.statuses if s.state == STATE_MEASURING and "cycle 2" in s.message]
+    assert second, [s.message for s in rig.statuses]
+    # the first state carrying the new set-point comes within 10 steps of the acknowledgement; 20 steps of them
+    # settle, the next state after that ends the settling, then the 200-step dwell
+    assert sent + ack_after + 20 + 200 - 1 <= second[0] <= sent + ack_after + 10 + 20 + 10 + 200 + 1
     assert rig.done.success
 
 

@@ -8,3 +8,4 @@ deadbeat_y:
     params_file: ""
     friction_compensation: true
     watchdog_periods: 50       # feedback older than 50 periods (50 ms) = stale: 0 V and a fault
+    state_period_steps: 10     # controller_state every 10 steps while holding (and on every change); every step while moving

@@ -2,7 +2,9 @@
 
 Subscribes to ``/table/<axis>/feedback`` and ``/table/<axis>/reference``; publishes
 ``/table/<axis>/command`` (answering each feedback sample with the same step index) and
-``/table/<axis>/controller_state``; rejections and faults on ``/diagnostics``.
+``/table/<axis>/controller_state`` (every step while the law works; while it idles or holds, every
+``state_period_steps`` steps and at once on a change of mode, fault or message); rejections and faults on
+``/diagnostics``.
 ``ros2 run micropos_control deadbeat_node --ros-args -p axis:=x``.
 
 Guarantees (the law's core asserts the first): the command never exceeds ``saturation_v``; a NaN,
@@ -50,6 +52,9 @@ class DeadbeatNode(Node):
         p.bool("friction_compensation", True, "breakaway and Coulomb feed-forward on/off")
         self.watchdog_periods = p.int("watchdog_periods", 50, 1, 100000,
                                       "feedback older than this many periods is stale: command 0 V, fault")
+        self.state_period_steps = p.int("state_period_steps", 10, 1, 1000,
+                                        "while the law idles or holds, publish controller_state every this many "
+                                        "steps and on every change of mode, fault or message; else every step")
         p.choice("sensor", "lvdt", ("lvdt", "potentiometer"), "the axis sensor the plant reads (noise model)",
                  read_only=True)
         try:
@@ -68,11 +73,18 @@ class DeadbeatNode(Node):
                                                       self.on_reference, qos.LATCHED_QOS)
         self.last_step: int | None = None
         self.last_feedback_ns: int | None = None
+        self.last_state: tuple | None = None   # (mode, message) of the last controller_state published
         self.faulted = False
         self.add_on_set_parameters_callback(self._on_parameters)
         self._pending_rebuild = False
-        period = self.watchdog_periods * self.sample_period_s / 2.0
-        self.watchdog = self.create_timer(period, self.on_watchdog)
+        self.watchdog = None
+        self._restart_watchdog()
+
+    def _restart_watchdog(self) -> None:
+        """The watchdog timer checks the age of the feedback twice per watchdog period (node clock)."""
+        if self.watchdog is not None:
+            self.destroy_timer(self.watchdog)
+        self.watchdog = self.create_timer(self.watchdog_periods * self.sample_period_s / 2.0, self.on_watchdog)
 
     def _build(self, overrides: dict | None = None):
         values = {n: self.params.value(n) for n in ("law", "saturation_v", "friction_compensation", "sensor")}
@@ -95,6 +107,12 @@ class DeadbeatNode(Node):
         return ctl
 
     def _on_parameters(self, params) -> SetParametersResult:
+        for param in params:  # ranges are checked by rclpy before this is called
+            if param.name == "watchdog_periods":
+                self.watchdog_periods = param.value
+                self._restart_watchdog()
+            elif param.name == "state_period_steps":
+                self.state_period_steps = param.value
         changes = {p.name: p.value for p in params if p.name in ("law", "saturation_v", "friction_compensation")}
         if not changes:
             return SetParametersResult(successful=True)
@@ -182,6 +200,11 @@ class DeadbeatNode(Node):
         cmd.step = step
         cmd.voltage = float(out.voltage_applied)
         self.command_pub.publish(cmd)
+        state = (int(out.mode), out.message)
+        quiet = out.mode in (Mode.IDLE, Mode.HOLD)
+        if quiet and state == self.last_state and step % self.state_period_steps:
+            return  # holding, nothing changed: the state goes out every state_period_steps
+        self.last_state = state
         st = ControllerState()
         st.header = cmd.header
         st.step = step

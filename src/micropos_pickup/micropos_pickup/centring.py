@@ -48,8 +48,9 @@ accurate to about the form amplitude, so the next cycle is in range and fine); o
 samples are spurious and the revolution is measured again. Fewer than ``coarse_min_points`` in-range
 samples, or in-range samples that do not surround the centre -> FAILED (centre the part by hand).
 
-Settled: an axis is settled after ``settle_samples`` consecutive controller states that carry our set-point
-as their reference and whose estimated position is within ``settle_band_m`` (0.05 um) of it, or within
+Settled: an axis is settled once its controller states have, over ``settle_samples`` consecutive steps (from the
+first such state to the latest; the controllers send their state only every few steps while they hold), carried our
+set-point as their reference and whose estimated position is within ``settle_band_m`` (0.05 um) of it, or within
 ``hold_band_m`` (0.5 um, room for a potentiometer's noisy estimate) while in MODE_HOLD (the deadbeat law also
 reports HOLD while it waits for a sliding table to stop, hence the band), or, before any set-point, in
 MODE_IDLE; both axes settled, then ``dwell_s`` more, then the measurement starts. After ``settle_timeout_s``
@@ -170,7 +171,7 @@ class _AxisTrack:
     position: float = math.nan
     mode: int = MODE_IDLE
     fault: bool = False
-    settled_count: int = 0
+    settled_since: int | None = None   # step of the first of the consecutive settled states, None if not settled
     sum_position: float = 0.0
     n_position: int = 0
 
@@ -372,7 +373,7 @@ class CentringController:
         self._phase_start: int | None = None   # the step of the next input (start() may come at any time)
         self._rev = None
         for track in self._axes.values():
-            track.settled_count = 0
+            track.settled_since = None
 
     def _enter_dwell(self) -> None:
         self._phase = _DWELL
@@ -444,8 +445,12 @@ class CentringController:
         return sent is None and track.mode == MODE_IDLE
 
     def _settling(self, axis: str, track: _AxisTrack) -> list:
-        track.settled_count = track.settled_count + 1 if self._settled(axis, track) else 0
-        if all(t.settled_count >= self.settle_samples for t in self._axes.values()):
+        if not self._settled(axis, track):
+            track.settled_since = None
+        elif track.settled_since is None:
+            track.settled_since = track.step
+        if all(t.settled_since is not None and t.step - t.settled_since + 1 >= self.settle_samples
+               for t in self._axes.values()):
             self._note = ""
             self._enter_dwell()
             return []

@@ -4,16 +4,17 @@ Publishes ``/clock``, ``/table/{x,y}/feedback``, ``/pickup/raw`` and ``/plant/tr
 to ``/table/{x,y}/command``; services ``/plant/start`` (micropos_msgs/StartRun) and
 ``/plant/set_part_pose`` (micropos_msgs/SetPartPose); faults and rejected inputs on ``/diagnostics``.
 
-Lock-step protocol (``mode: lock-step``, the default): after ``/plant/start`` the plant publishes
-everything for step k (/clock t_k first), waits until both axes' commands carrying step index k
-have arrived, integrates [t_k, t_k+1) and publishes step k+1. A command with another step index
-is dropped and counted. Missing-command policy: if a step's commands have not all arrived within
-``command_timeout_s`` of wall time, the missing axes get 0 V for that step, the plant steps on,
-and the miss is reported on /diagnostics. A missing axis is then *absent*: later steps do not
-wait for it and hold its voltage at 0 V, until any command from it arrives again (a restarted
-controller rejoins at the step it answers). A dead controller thus lets its table coast to rest
-instead of stalling the graph or running away. Results do not depend on machine load: the same seed and the
-same commands give the same /plant/truth, bit for bit.
+Lock-step protocol (``mode: lock-step``, the default): after ``/plant/start`` the plant publishes everything
+for step k (/clock t_k first, on every ``clock_period_steps``-th step and on the first: the nodes' clocks need
+no finer grain, as every message carries its step and stamp), waits until both axes' commands carrying step
+index k have arrived, integrates [t_k, t_k+1) and publishes step k+1. A command with another step index is
+dropped and counted. Missing-command policy: if a step's commands have not all arrived within
+``command_timeout_s`` of wall time (changeable at run time), the missing axes get 0 V for that step, the plant
+steps on, and the miss is reported on /diagnostics. A missing axis is then *absent*: later steps do not wait
+for it and hold its voltage at 0 V, until any command from it arrives again (a restarted controller rejoins at
+the step it answers). A dead controller thus lets its table coast to rest instead of stalling the graph or
+running away. Results do not depend on machine load: the same seed and the same commands give the same
+/plant/truth, bit for bit.
 
 Real-time mode (``mode: real-time``): a wall timer steps the plant every sample period with the
 newest command of each axis; missed deadlines and the timer's jitter are reported.
@@ -62,6 +63,9 @@ class PlantNode(Node):
                                 "roundness machine kind", read_only=True)
         self.command_timeout_s = p.float("command_timeout_s", 2.0, 0.001, 60.0,
                                          "lock-step: wall time to wait for a step's commands before holding 0 V")
+        self.clock_period_steps = p.int("clock_period_steps", 10, 1, 1000,
+                                        "publish /clock every this many steps (1: every step; every message "
+                                        "carries its own step and stamp)", read_only=True)
         rpm = p.float("spindle_rpm", 6.0, 0.1, 60.0, "spindle speed (rpm)", read_only=True)
         x0 = p.float("initial_x_m", 0.0025, -0.0001, 0.0051, "table x position at start (m)", read_only=True)
         y0 = p.float("initial_y_m", 0.0025, -0.0001, 0.0051, "table y position at start (m)", read_only=True)
@@ -98,6 +102,7 @@ class PlantNode(Node):
         self.pose_srv = self.create_service(SetPartPose, topics.SET_PART_POSE_SERVICE, self.on_set_part_pose)
 
         self.running = False
+        self.clock_published = False
         self.end_step: int | None = None
         self.pending: list[float | None] = [None, None]
         self.absent = [False, False]
@@ -119,6 +124,9 @@ class PlantNode(Node):
 
     # -- parameters and services ---------------------------------------------------------------
     def _on_parameters(self, params) -> SetParametersResult:
+        for param in params:  # its range is checked by rclpy before this is called
+            if param.name == "command_timeout_s":
+                self.command_timeout_s = param.value
         pose = {p.name: p.value for p in params if p.name in POSE_PARAMS}
         if not pose:
             return SetParametersResult(successful=True)
@@ -243,9 +251,11 @@ class PlantNode(Node):
     def publish_step(self) -> None:
         s = self.machine.sample()
         t_ns = s.step * self.period_ns
-        clock = ClockMsg()
-        _stamp(clock.clock, t_ns)
-        self.clock_pub.publish(clock)
+        if s.step % self.clock_period_steps == 0 or not self.clock_published:
+            clock = ClockMsg()
+            _stamp(clock.clock, t_ns)
+            self.clock_pub.publish(clock)
+            self.clock_published = True
         for i, axis in enumerate(topics.AXES):
             fb = AxisFeedback()
             _stamp(fb.header.stamp, t_ns)

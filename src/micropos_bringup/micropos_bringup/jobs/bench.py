@@ -52,7 +52,8 @@ def _hold_table(job: GraphJob) -> None:
         pub.wait_for_all_acked(Duration(seconds=5.0))
 
 
-def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = True) -> dict:
+def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = True,
+                overrides: dict | None = None) -> dict:
     from rosgraph_msgs.msg import Clock
 
     from micropos_bringup.pingpong import measure_pingpong
@@ -61,7 +62,7 @@ def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = Tru
     nodes = ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring")
     bag = Path(run_dir) / "bag" if record else None
     steps: list[int] = []
-    with GraphJob(nodes, {}, run_dir, bag, progress) as job:
+    with GraphJob(nodes, overrides or {}, run_dir, bag, progress) as job:
         job.node.create_subscription(Clock, topics.CLOCK, lambda m: steps.append(m.clock.sec * 1000
                                                                                    + m.clock.nanosec // 1_000_000),
                                      qos.CLOCK_QOS)

@@ -1,0 +1,117 @@
+"""deadbeat_node through a real process: which steps carry a controller_state, and run-time parameters applied.
+
+The node answers every feedback sample with a command; its state goes out on every step while the law works,
+and while it idles or holds only on every ``state_period_steps``-th step and on a change of mode or message.
+The expected set of steps is computed here by running the same law in-process on the same measurements.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from conftest import requires_ros
+
+pytestmark = requires_ros
+
+PERIOD = 10
+
+
+def _expected_state_steps(positions: list[float], reference: float, period: int) -> tuple[set[int], list[int]]:
+    """Steps (1-based) whose state the node must publish, from the law run directly; and the law's modes."""
+    from micropos_control.interface import Mode
+    from micropos_control.laws import make_controller
+    from micropos_plant.params import load_params
+
+    machine = load_params()
+    lvdt = machine.sensors.lvdt
+    law = make_controller("deadbeat", machine.axes["x"], 0.001, 2.5, friction_compensation=True,
+                          sensor_noise_m=lvdt.noise_m, sensor_resolution_m=lvdt.resolution_m)
+    law.set_reference(reference)
+    expected, modes, last = set(), [], None
+    for step, z in enumerate(positions, start=1):
+        out = law.update(z)
+        state = (int(out.mode), out.message)
+        modes.append(int(out.mode))
+        if out.mode not in (Mode.IDLE, Mode.HOLD) or state != last or step % period == 0:
+            expected.add(step)
+            last = state
+    return expected, modes
+
+
+def test_state_every_step_while_working_and_every_nth_while_holding_and_the_period_changes_at_run_time(
+        ros, launch_node):
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.duration import Duration
+    from rclpy.parameter import Parameter
+
+    from micropos_common import qos, topics
+    from micropos_control.interface import Mode
+    from micropos_msgs.msg import AxisCommand, AxisFeedback, AxisReference, ControllerState
+
+    proc = launch_node("micropos_control", "deadbeat_node", "-p", "axis:=x", "-p", "watchdog_periods:=100000",
+                       "-p", f"state_period_steps:={PERIOD}")
+    node = ros.node("state_rate_test")
+    commands: dict[int, float] = {}
+    states: dict[int, object] = {}
+    node.create_subscription(AxisCommand, topics.command_topic("x"),
+                             lambda m: commands.__setitem__(m.step, m.voltage), qos.STREAM_QOS)
+    node.create_subscription(ControllerState, topics.controller_state_topic("x"),
+                             lambda m: states.__setitem__(m.step, m), qos.STREAM_QOS)
+    ref_pub = node.create_publisher(AxisReference, topics.reference_topic("x"), qos.LATCHED_QOS)
+    fb_pub = node.create_publisher(AxisFeedback, topics.feedback_topic("x"), qos.STREAM_QOS)
+    client = node.create_client(SetParameters, "/deadbeat/set_parameters")
+    assert ros.spin_until(lambda: ref_pub.get_subscription_count() > 0 and fb_pub.get_subscription_count() > 0
+                          and node.count_publishers(topics.controller_state_topic("x")) > 0
+                          and client.service_is_ready(), 30.0), proc.output()
+    reference = 0.0025
+    ref_pub.publish(AxisReference(position=reference))
+    assert ref_pub.wait_for_all_acked(timeout=Duration(seconds=10.0))
+    ros.spin_for(0.3)
+
+    # a table that has to be moved 2 um, then sits where the law put it (noise of the LVDT class)
+    rng = np.random.default_rng(3)
+    n = 400
+    positions = list(reference - 2e-6 * np.exp(-np.arange(n) / 30.0) + 5e-9 * rng.standard_normal(n))
+    for step, z in enumerate(positions, start=1):
+        fb = AxisFeedback(step=step, position=float(z))
+        fb.header.frame_id = "x"
+        fb_pub.publish(fb)
+        assert ros.spin_until(lambda s=step: s in commands, 10.0), proc.output()
+    ros.spin_for(0.5)
+
+    expected, modes = _expected_state_steps(positions, reference, PERIOD)
+    assert sorted(commands) == list(range(1, n + 1))            # a command for every sample, whatever the state
+    assert set(states) == expected
+    working = [s for s, m in enumerate(modes, start=1) if m not in (Mode.IDLE, Mode.HOLD)]
+    holding = [s for s, m in enumerate(modes, start=1) if m in (Mode.IDLE, Mode.HOLD)]
+    assert working and len(holding) > 100                       # both regimes were exercised
+    assert all(s in states for s in working)
+    assert len([s for s in holding if s in states]) < len(holding) / 3
+
+    # state_period_steps set to 1 at run time: from then on every step carries a state
+    req = SetParameters.Request(parameters=[Parameter("state_period_steps", value=1).to_parameter_msg()])
+    fut = client.call_async(req)
+    assert ros.spin_until(fut.done, 10.0) and fut.result().results[0].successful
+    for step in range(n + 1, n + 51):
+        fb = AxisFeedback(step=step, position=float(positions[-1]))
+        fb.header.frame_id = "x"
+        fb_pub.publish(fb)
+        assert ros.spin_until(lambda s=step: s in commands and s in states, 10.0), proc.output()
+    assert all(states[s].mode == ControllerState.MODE_HOLD for s in range(n + 1, n + 51))
+
+
+def test_plant_applies_a_command_timeout_set_at_run_time(ros, launch_node):
+    from helpers.lockstep import LockStepDriver
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    plant = launch_node("micropos_plant", "plant_node")              # command_timeout_s 2 s by default
+    driver = LockStepDriver(ros, skip=lambda i, k: i == 0)           # x never answers
+    client = driver.node.create_client(SetParameters, "/plant/set_parameters")
+    assert ros.spin_until(client.service_is_ready, 20.0), plant.output()
+    req = SetParameters.Request(parameters=[Parameter("command_timeout_s", value=0.25).to_parameter_msg()])
+    fut = client.call_async(req)
+    assert ros.spin_until(fut.done, 10.0) and fut.result().results[0].successful
+    driver.run(50)
+    statuses = driver.statuses()
+    assert "within 0.25 s" in statuses.get("plant: command missing", ""), statuses
+    assert plant.stop() == 0
