@@ -21,6 +21,8 @@ from rclpy.exceptions import (
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 
+from micropos_common.realtime import RealtimeError, make_realtime
+
 MAX_CALLBACK_ERRORS = 100
 EXECUTORS = ("events", "single")
 
@@ -90,6 +92,13 @@ def run(make_node: Callable[[], Node], args: list[str] | None = None, name: str 
         # subscriptions stay out of the wait set); MICROPOS_EXECUTOR chooses for every other node.
         executor = make_executor(getattr(node, "EXECUTOR", None) or os.environ.get("MICROPOS_EXECUTOR"))
         executor.add_node(node)
+        if node.has_parameter("realtime_priority") and node.get_parameter("realtime_priority").value > 0:
+            try:
+                summary = make_realtime(node.get_parameter("realtime_priority").value)
+            except RealtimeError as exc:
+                print(f"{name}: refused to start: {exc}", file=sys.stderr, flush=True)
+                return 2
+            node.get_logger().info(f"real-time scheduling: {summary}")
         _spin(executor, node)
     except KeyboardInterrupt:
         pass

@@ -55,6 +55,8 @@ class DeadbeatNode(Node):
         self.state_period_steps = p.int("state_period_steps", 10, 1, 1000,
                                         "while the law idles or holds, publish controller_state every this many "
                                         "steps and on every change of mode, fault or message; else every step")
+        p.int("realtime_priority", 0, 0, 98, "SCHED_FIFO priority of every thread of this process (0: normal "
+              "scheduling; needs CAP_SYS_NICE or an rtprio limit)", read_only=True)
         p.choice("sensor", "lvdt", ("lvdt", "potentiometer"), "the axis sensor the plant reads (noise model)",
                  read_only=True)
         try:

@@ -66,6 +66,8 @@ class PlantNode(Node):
         self.clock_period_steps = p.int("clock_period_steps", 10, 1, 1000,
                                         "publish /clock every this many steps (1: every step; every message "
                                         "carries its own step and stamp)", read_only=True)
+        p.int("realtime_priority", 0, 0, 98, "SCHED_FIFO priority of every thread of this process (0: normal "
+              "scheduling; needs CAP_SYS_NICE or an rtprio limit)", read_only=True)
         rpm = p.float("spindle_rpm", 6.0, 0.1, 60.0, "spindle speed (rpm)", read_only=True)
         x0 = p.float("initial_x_m", 0.0025, -0.0001, 0.0051, "table x position at start (m)", read_only=True)
         y0 = p.float("initial_y_m", 0.0025, -0.0001, 0.0051, "table y position at start (m)", read_only=True)

@@ -19,6 +19,8 @@ def add_parser(sub) -> None:
     r = b.add_parser("realtime", help="plant on a 1 kHz wall timer: deadline misses and feedback-to-command latency")
     r.add_argument("--seconds", type=float, default=10.0)
     r.add_argument("--hog", action="store_true", help="also with a CPU hog pinned to core 0")
+    r.add_argument("--priority", type=int, default=0,
+                   help="also with the plant and both controllers under SCHED_FIFO at this priority (1..98)")
     r.add_argument("--out", default=None)
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=run_realtime)
@@ -67,12 +69,18 @@ def run_realtime(args) -> int:
 
     if not _check_seconds(args):
         return 2
+    if not 0 <= args.priority <= 98:
+        print(f"micropos bench realtime: --priority {args.priority} must be in [1, 98] (0: not measured)",
+              file=sys.stderr)
+        return 2
     run_dir = default_run_dir("bench-realtime", args.out)
-    out = {"idle": realtime(args.seconds, run_dir / "idle", False, _progress(args))}
-    if args.hog:
-        out["hog"] = realtime(args.seconds, run_dir / "hog", True, _progress(args))
+    out = {}
+    for priority in (0, args.priority) if args.priority else (0,):
+        for hog in (False, True) if args.hog else (False,):
+            name = ("hog" if hog else "idle") + (f"_fifo{priority}" if priority else "")
+            out[name] = realtime(args.seconds, run_dir / name, hog, _progress(args), priority=priority)
     if args.json:
-        print(json.dumps(out if args.hog else out["idle"]))
+        print(json.dumps(out if len(out) > 1 else out["idle"]))
     else:
         for name, d in out.items():
             print(f"{name}:")

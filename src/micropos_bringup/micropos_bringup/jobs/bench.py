@@ -10,7 +10,9 @@ pair (AxisFeedback -> AxisCommand).
 :func:`realtime`: plant in real-time mode (1 kHz wall timer) with both controllers holding their
 axis; the job reads the sender timestamps of /table/x/feedback and /table/x/command (MessageInfo
 source_timestamp, ns): latency = command(k) sent - feedback(k) sent; a deadline is missed when two
-feedback samples are more than 1.5 T apart. Optionally with a CPU hog pinned to core 0.
+feedback samples are more than 1.5 T apart (``late_periods``: the first 200 of them, step and interval).
+Optionally with a CPU hog pinned to core 0, and with the plant and both controllers under SCHED_FIFO
+(``priority``, micropos_common.realtime).
 """
 
 from __future__ import annotations
@@ -95,7 +97,7 @@ def _hog() -> None:
         x = (x * 1103515245 + 12345) & 0xFFFFFFFF
 
 
-def realtime(seconds: float, run_dir: Path, hog: bool = False, progress=None) -> dict:
+def realtime(seconds: float, run_dir: Path, hog: bool = False, progress=None, priority: int = 0) -> dict:
     import multiprocessing as mp
 
     from micropos_common import qos, topics
@@ -105,6 +107,9 @@ def realtime(seconds: float, run_dir: Path, hog: bool = False, progress=None) ->
     cmd: dict[int, int] = {}
     hog_proc = None
     overrides = {"plant": {"mode": "real-time"}}
+    if priority:
+        for name in ("plant", "deadbeat_x", "deadbeat_y"):
+            overrides.setdefault(name, {})["realtime_priority"] = priority
     with GraphJob(("plant", "deadbeat_x", "deadbeat_y"), overrides, run_dir, None, progress) as job:
         node = job.node
         node.create_subscription(AxisFeedback, topics.feedback_topic("x"),
@@ -125,13 +130,15 @@ def realtime(seconds: float, run_dir: Path, hog: bool = False, progress=None) ->
     ks = sorted(k for k in fb if k >= 500)  # the first half second is start-up
     stamps = np.array([fb[k] for k in ks], dtype=float) * 1e-9
     intervals = np.diff(stamps)
-    misses = int(np.sum(intervals > 1.5e-3))
+    late = intervals > 1.5e-3
+    misses = int(np.sum(late))
     lat = np.array([(cmd[k] - fb[k]) * 1e-9 for k in ks if k in cmd])
     answered = len(lat) / len(ks) if ks else 0.0
-    return {"seconds": seconds, "hog": hog, "periods": len(intervals),
+    return {"seconds": seconds, "hog": hog, "realtime_priority": priority, "periods": len(intervals),
             "deadline_miss_fraction": misses / len(intervals) if len(intervals) else float("nan"),
             "period_p50_s": float(np.median(intervals)) if len(intervals) else float("nan"),
             "period_max_s": float(intervals.max()) if len(intervals) else float("nan"),
             "latency_p50_s": float(np.percentile(lat, 50)) if len(lat) else float("nan"),
             "latency_p99_s": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
-            "answered_fraction": answered}
+            "answered_fraction": answered,
+            "late_periods": [(int(ks[i + 1]), float(intervals[i])) for i in np.flatnonzero(late)[:200]]}
