@@ -8,5 +8,6 @@ plant:
     sensor: lvdt               # lvdt | potentiometer
     machine_kind: rotating-stylus
     command_timeout_s: 2.0     # lock-step: wall time to wait for a step's commands, then hold 0 V and report
-    clock_period_steps: 10     # /clock every 10 steps (10 ms simulated); feedback, pick-up and truth go out every step
+    clock_period_steps: 10     # /clock every 10 steps (10 ms simulated); feedback and pick-up go out every step
+    truth_period_steps: 1      # /plant/truth every step (10: every 10 ms, for long runs)
     spindle_rpm: 6.0

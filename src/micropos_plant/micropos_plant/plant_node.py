@@ -66,6 +66,9 @@ class PlantNode(Node):
         self.clock_period_steps = p.int("clock_period_steps", 10, 1, 1000,
                                         "publish /clock every this many steps (1: every step; every message "
                                         "carries its own step and stamp)", read_only=True)
+        self.truth_period_steps = p.int("truth_period_steps", 1, 1, 1000,
+                                        "publish /plant/truth every this many steps (1: every step) and on the "
+                                        "run's last", read_only=True)
         p.int("realtime_priority", 0, 0, 98, "SCHED_FIFO priority of every thread of this process (0: normal "
               "scheduling; needs CAP_SYS_NICE or an rtprio limit)", read_only=True)
         rpm = p.float("spindle_rpm", 6.0, 0.1, 60.0, "spindle speed (rpm)", read_only=True)
@@ -277,7 +280,8 @@ class PlantNode(Node):
         raw.deflection = s.pickup_measured
         raw.over_range = s.over_range
         self.raw_pub.publish(raw)
-        self.publish_truth(s)
+        if s.step % self.truth_period_steps == 0:
+            self.publish_truth(s)
 
     def publish_truth(self, s) -> None:
         tr = PlantTruth()
