@@ -493,3 +493,31 @@ def test_from_2_mm_with_pickup_noise_and_the_estimator(kind, offset):
     assert math.hypot(*truth) <= 1e-7
     measured = rig.cc.history[-1].eccentricity_table
     assert math.hypot(measured[0] - truth[0], measured[1] - truth[1]) <= 2e-8
+
+
+def test_a_long_gap_in_an_axis_states_restarts_its_settling():
+    # x's controller goes silent for 300 steps after one in-band state (restarted, states lost): the single state
+    # after the gap must not count as 300 settled steps; settling needs settle_samples steps of states again.
+    ack_after = 700
+    gap = (ack_after + 5, ack_after + 305)
+
+    def hook(rig):
+        if rig.setpoints and rig.k - rig.setpoints[0][0] < ack_after:
+            return {"reference": tuple(rig.geometry.centring_point), "mode": MODE_HOLD}
+        return None
+
+    rig = Rig((1e-4, 0.0), settle_samples=50, dwell_s=0.2)
+    original = rig.cc.axis_state
+
+    def silent_x(axis, step, *args, **kwargs):
+        if rig.setpoints and axis == "x" and gap[0] <= step - rig.setpoints[0][0] < gap[1]:
+            return []
+        return original(axis, step, *args, **kwargs)
+
+    rig.cc.axis_state = silent_x
+    rig.run(hook=hook)
+    sent = rig.setpoints[0][0]
+    second = [s.step for s in rig.statuses if s.state == STATE_MEASURING and "cycle 2" in s.message]
+    assert second, [s.message for s in rig.statuses]
+    assert second[0] >= sent + gap[1] + 50 - 1 + 200 - 1    # 50 steps of states after the gap, then the dwell
+    assert rig.done.success

@@ -115,3 +115,41 @@ def test_plant_applies_a_command_timeout_set_at_run_time(ros, launch_node):
     statuses = driver.statuses()
     assert "within 0.25 s" in statuses.get("plant: command missing", ""), statuses
     assert plant.stop() == 0
+
+
+def test_watchdog_set_at_run_time_counts_steps_so_a_sparse_clock_fakes_no_stale_feedback(ros, launch_node):
+    # /clock comes every 10 steps; a 5-period watchdog dated by the clock would see each sample 10 steps old at every
+    # clock tick. Counted in steps it stays quiet while feedback flows, and the new value is the one applied.
+    from helpers.lockstep import LockStepDriver
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.parameter import Parameter
+
+    from micropos_common import qos, topics
+    from micropos_msgs.msg import AxisFeedback, AxisReference
+
+    plant = launch_node("micropos_plant", "plant_node", "-p", "clock_period_steps:=10")
+    ctl = launch_node("micropos_control", "deadbeat_node", "-p", "axis:=x", "-p", "use_sim_time:=true",
+                      "-p", "watchdog_periods:=50")
+    driver = LockStepDriver(ros, voltage=lambda i, k: 0.0, skip=lambda i, k: i == 0)   # y by the driver, x by ctl
+    node = driver.node
+    client = node.create_client(SetParameters, "/deadbeat/set_parameters")
+    ref_pub = node.create_publisher(AxisReference, topics.reference_topic("x"), qos.LATCHED_QOS)
+    fake_pub = node.create_publisher(AxisFeedback, topics.feedback_topic("x"), qos.STREAM_QOS)
+    assert ros.spin_until(lambda: client.service_is_ready() and ref_pub.get_subscription_count() > 0, 30.0), \
+        ctl.output()
+    ref_pub.publish(AxisReference(position=0.0025))          # hold where the table stands
+    req = SetParameters.Request(parameters=[Parameter("watchdog_periods", value=5).to_parameter_msg()])
+    fut = client.call_async(req)
+    assert ros.spin_until(fut.done, 10.0) and fut.result().results[0].successful
+    truth = driver.run(600)
+    assert len({t.step for t in truth}) >= 600
+    statuses = driver.statuses()
+    assert "deadbeat: stale feedback" not in statuses, statuses      # no fault while every sample came
+    assert "plant: command missing" not in statuses, statuses        # and x answered every step
+    # a sample 20 steps old is stale for a 5-period watchdog (50 would have called it out of order instead)
+    fake = AxisFeedback(step=truth[-1].step - 20, position=0.0025)
+    fake.header.frame_id = "x"
+    fake_pub.publish(fake)
+    assert ros.spin_until(lambda: "older than 5 periods" in driver.statuses().get("deadbeat: feedback ignored", ""),
+                          10.0), driver.statuses()
+    assert plant.stop() == 0 and ctl.stop() == 0

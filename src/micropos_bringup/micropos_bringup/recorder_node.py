@@ -19,9 +19,10 @@ What is written: one channel per topic with the publishers' offered QoS and type
 bytes as received, log time = receive time (the middleware's reception timestamp), publish time = the
 sender's source timestamp, MCAP sequence = the publication sequence number (low 32 bits).
 
-Speed: no executor runs the recorded subscriptions. A recording thread sweeps them: it takes what waits on each
-(``take_message``, the executor's own call, at most the subscription depth per sweep), counts, dates and writes
-it, and sleeps ``POLL_S`` (2 ms) after a sweep that found nothing. The executor thread only discovers topics,
+Speed: no executor runs the recorded subscriptions. A recording thread sweeps them back to back: it takes what
+waits on each (``take_message``, the executor's own call, at most the subscription depth per sweep), counts,
+dates and writes it, and sleeps ``POLL_S`` (2 ms) after a sweep that found nothing. ``max backlog`` in the
+account is the most messages one sweep took. The executor thread only discovers topics,
 serves parameters and reports. Messages wait in the middleware's history (``queue_depth`` per topic) while a
 chunk is compressed or synced.
 
@@ -52,6 +53,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.subscription import Subscription
 
 from micropos_bringup.bag import BagWriteError, BagWriter
 from micropos_bringup.bag.metadata import parse_qos_profiles
@@ -90,18 +92,19 @@ class _RecordingBag(BagWriter):
 
 
 class _TakenByTheRecordingThread(CallbackGroup):
-    """The callback group of the recorded subscriptions: no executor runs it (``can_execute`` is always False).
+    """The callback group of the recorded subscriptions: no executor runs a subscription of it.
 
     The SingleThreadedExecutor then leaves these subscriptions out of its wait set, and the recording thread
     takes their messages itself (``take_message``): the executor's cost per wake-up (wait set, task, about 80 us,
-    several times a take) is not paid per message, nor per step.
+    several times a take) is not paid per message, nor per step. The subscriptions' QoS event handlers (rclpy
+    puts them in the same group: incompatible QoS or type warnings) still run, as in a reentrant group.
     """
 
     def can_execute(self, entity) -> bool:
-        return False
+        return not isinstance(entity, Subscription)
 
     def beginning_execution(self, entity) -> bool:
-        return False
+        return not isinstance(entity, Subscription)
 
     def ending_execution(self, entity) -> None:
         return None
@@ -112,7 +115,7 @@ def _never_called(*_args) -> None:
 
 
 class _Topic:
-    """One recorded topic: its subscription and what the writer thread needs to know about it."""
+    """One recorded topic: its subscription and what the recording thread needs to know about it."""
 
     __slots__ = ("checked", "depth", "kind", "msg_type", "name", "single_publisher", "sub", "type_name")
 
@@ -184,6 +187,10 @@ class RecorderNode(Node):
         self.max_backlog_seen = 0
         self.write_errors = 0
         self.last_write_error = ""
+        self.take_errors = 0
+        self.last_take_error = ""
+        self.thread_error = ""
+        self._reported_take_errors = 0
         self._reported_lost = 0
         self._reported_errors = 0
         self._stop = threading.Event()
@@ -266,23 +273,30 @@ class RecorderNode(Node):
 
     # -- recording (recording thread) -----------------------------------------------------------------
     def _record_loop(self) -> None:
-        """Take what waits on every recorded topic and write it; sleep ``POLL_S`` after a sweep that found nothing.
+        """The recording thread: sweeps until ``close()`` sets the stop event, then once more; a failure is kept
+        (``thread_error``) for :meth:`report` and the close summary."""
+        try:
+            self._sweep_until_stopped()
+        except Exception as exc:  # noqa: BLE001 - reported on /diagnostics and at close, never lost
+            self.thread_error = f"{type(exc).__name__}: {exc}"
 
-        Runs until ``close()`` sets the stop event, then sweeps once more, so nothing the middleware received
-        before the stop is left behind. Closes the open chunk after ``chunk_interval_s`` of idleness.
-        """
+    def _sweep_until_stopped(self) -> None:
+        """Take what waits on every recorded topic and write it, sweep after sweep; sleep ``POLL_S`` after a sweep
+        that found nothing. After the stop event, exactly one more sweep (each topic up to its depth): what the
+        middleware had received by then is written, however fast publishers go on. When a sweep finds nothing
+        and the open chunk is older than ``chunk_interval_s`` of wall time, the chunk is closed."""
         period = self.chunk_interval_s
         dirty = False
         last_flush = time.monotonic()
         while True:
             stopping = self._stop.is_set()
             taken = self._sweep()
+            if stopping:
+                return
             if taken:
                 dirty = True
                 self.max_backlog_seen = max(self.max_backlog_seen, taken)
                 continue
-            if stopping:
-                return
             if dirty and time.monotonic() - last_flush >= period:
                 self._flush()
                 dirty, last_flush = False, time.monotonic()
@@ -303,8 +317,9 @@ class RecorderNode(Node):
                         if taken is None:
                             break
                         batch.append(taken)
-            except Exception as exc:  # noqa: BLE001 - a handle destroyed at shutdown: nothing more to take
-                self.last_write_error = f"{topic.name}: could not take: {exc}"
+            except Exception as exc:  # noqa: BLE001 - e.g. a handle destroyed at shutdown; counted and reported
+                self.take_errors += 1
+                self.last_take_error = f"{topic.name}: {type(exc).__name__}: {exc}"
             for data, info in batch:
                 self._write(topic, data, info)
             count += len(batch)
@@ -371,6 +386,11 @@ class RecorderNode(Node):
             self._reported_errors = self.write_errors
             self.diag.reject("write failed", f"{self.write_errors} writes failed; last: {self.last_write_error}",
                              ERROR)
+        if self.take_errors != self._reported_take_errors:
+            self._reported_take_errors = self.take_errors
+            self.diag.reject("take failed", f"{self.take_errors} takes failed; last: {self.last_take_error}", ERROR)
+        if self.thread_error:
+            self.diag.fault("recording stopped", f"the recording thread failed: {self.thread_error}")
 
     def close(self) -> None:
         """Write the backlog, finish the bag and say what was recorded and what was lost (idempotent)."""
@@ -396,6 +416,9 @@ class RecorderNode(Node):
         before = summarize_counts(self.losses.before_first)
         lines = [f"recorded {self.bag.message_count} messages on {len(counts)} topics to {self.bag.bag_dir}; "
                  f"{self.loss_text()}; max backlog {self.max_backlog_seen}; {self.write_errors} write errors"]
+        if self.take_errors or self.thread_error:
+            lines.append(f"{self.take_errors} takes failed (last: {self.last_take_error or '-'}); recording thread: "
+                         f"{self.thread_error or 'ended normally'}")
         if unchecked:
             lines.append(f"losses not checked on {', '.join(unchecked)} (no publisher GID and several publishers)")
         if before:

@@ -4,7 +4,7 @@
 ``SCHED_FIFO`` at ``priority`` (1..98; threads created later inherit it from their creator), and freezes the
 objects that exist at start-up out of the garbage collector (``gc.freeze``), so that no full collection walks
 them in the middle of a period. On this machine it takes the feedback-to-command latency p99 of the 1 kHz
-loop from 8-15 ms to under 1 ms (``micropos bench realtime``, docs/TRANSPORT.md).
+loop from tens of ms to under 1 ms (``micropos bench realtime``, docs/TRANSPORT.md).
 
 Needs CAP_SYS_NICE (root) or an ``rtprio`` limit of at least ``priority`` (``ulimit -r``); without either the
 call raises :class:`RealtimeError` and changes nothing. The kernel's RT throttling

@@ -3,22 +3,23 @@
 Subscribes to ``/table/<axis>/feedback`` and ``/table/<axis>/reference``; publishes
 ``/table/<axis>/command`` (answering each feedback sample with the same step index) and
 ``/table/<axis>/controller_state`` (every step while the law works; while it idles or holds, every
-``state_period_steps`` steps and at once on a change of mode, fault or message); rejections and faults on
+``state_period_steps`` steps and at once on a change of mode, message or set-point); rejections and faults on
 ``/diagnostics``.
 ``ros2 run micropos_control deadbeat_node --ros-args -p axis:=x``.
 
-Guarantees (the law's core asserts the first): the command never exceeds ``saturation_v``; a NaN,
-infinite or out-of-travel set-point is rejected and the previous one kept; duplicate or
-out-of-order feedback is ignored, and so, under simulated time, is a sample whose step is more than
-``watchdog_periods`` behind the node's clock (a backlog: stale) or far ahead of it (malformed), each reported on
-/diagnostics; feedback older than ``watchdog_periods`` sample periods (on the
-node's clock: simulated time under ``use_sim_time``, so lock-step runs stay deterministic) makes
-the node command 0 V and report a fault until feedback returns; at an end stop the node never
-pushes further into it (0 V and a fault instead).
+Guarantees (the law's core asserts the first): the command never exceeds ``saturation_v``; a NaN, infinite or
+out-of-travel set-point is rejected and the previous one kept; duplicate or out-of-order feedback is ignored,
+and so, under simulated time, is a sample whose step is more than ``watchdog_periods`` behind the node's clock
+(a backlog: stale) or far ahead of it (malformed), each reported on /diagnostics; feedback older than
+``watchdog_periods`` sample periods (under ``use_sim_time`` the plant's step clock less the last feedback's
+step, so lock-step runs stay deterministic and a /clock sent only every few steps cannot fake an age; else the
+node's clock) makes the node command 0 V and report a fault until feedback returns; at an end stop the node
+never pushes further into it (0 V and a fault instead).
 """
 
 from __future__ import annotations
 
+import math
 import sys
 
 from rcl_interfaces.msg import SetParametersResult
@@ -28,14 +29,11 @@ from micropos_common import qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
+from micropos_common.step_clock import StepClock
 from micropos_control.interface import MeasurementError, Mode, SetpointError
 from micropos_control.laws import LAWS, make_controller
 from micropos_msgs.msg import AxisCommand, AxisFeedback, AxisReference, ControllerState
 from micropos_plant.params import ParameterError, load_params
-
-# How far ahead of this node's clock (under simulated time: the plant's step clock, t_k = k T) a feedback step may be
-# before the sample is taken as malformed (1 s at 1 kHz; a real sample is never ahead by more than a few steps).
-FUTURE_STEPS = 1000
 
 
 class DeadbeatNode(Node):
@@ -54,7 +52,7 @@ class DeadbeatNode(Node):
                                       "feedback older than this many periods is stale: command 0 V, fault")
         self.state_period_steps = p.int("state_period_steps", 10, 1, 1000,
                                         "while the law idles or holds, publish controller_state every this many "
-                                        "steps and on every change of mode, fault or message; else every step")
+                                        "steps and on every change of mode, message or set-point; else every step")
         p.int("realtime_priority", 0, 0, 98, "SCHED_FIFO priority of every thread of this process (0: normal "
               "scheduling; needs CAP_SYS_NICE or an rtprio limit)", read_only=True)
         p.choice("sensor", "lvdt", ("lvdt", "potentiometer"), "the axis sensor the plant reads (noise model)",
@@ -66,6 +64,7 @@ class DeadbeatNode(Node):
         self.params = p
         self.controller = self._build()
         self.diag = Diagnostics(self, f"table_{self.axis}")
+        self.step_clock = StepClock(self, self.sample_period_s)
         self.command_pub = self.create_publisher(AxisCommand, topics.command_topic(self.axis), qos.STREAM_QOS)
         self.state_pub = self.create_publisher(ControllerState, topics.controller_state_topic(self.axis),
                                                qos.STREAM_QOS)
@@ -78,6 +77,7 @@ class DeadbeatNode(Node):
         self.last_state: tuple | None = None   # (mode, message) of the last controller_state published
         self.faulted = False
         self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_post_set_parameters_callback(self._after_parameters)
         self._pending_rebuild = False
         self.watchdog = None
         self._restart_watchdog()
@@ -108,13 +108,16 @@ class DeadbeatNode(Node):
             ctl.set_reference(old.reference)
         return ctl
 
-    def _on_parameters(self, params) -> SetParametersResult:
-        for param in params:  # ranges are checked by rclpy before this is called
+    def _after_parameters(self, params) -> None:
+        """Values that need no check beyond their declared range, applied once the whole set was accepted."""
+        for param in params:
             if param.name == "watchdog_periods":
                 self.watchdog_periods = param.value
                 self._restart_watchdog()
             elif param.name == "state_period_steps":
                 self.state_period_steps = param.value
+
+    def _on_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params if p.name in ("law", "saturation_v", "friction_compensation")}
         if not changes:
             return SetParametersResult(successful=True)
@@ -132,21 +135,11 @@ class DeadbeatNode(Node):
         except SetpointError as exc:
             self.diag.reject("set-point rejected", f"{exc}; keeping {self.controller.reference}")
 
-    def _clock_step(self) -> int | None:
-        """This node's clock as a step index while it runs on the plant's simulated time, else None (0 until the
-        first /clock: nothing can be dated before it, so nothing far ahead of step 0 is taken)."""
-        clock = self.get_clock()
-        if not getattr(clock, "ros_time_is_active", False):
-            return None
-        return round(clock.now().nanoseconds * 1e-9 / self.sample_period_s)
-
     def on_feedback(self, msg: AxisFeedback) -> None:
-        clock_step = self._clock_step()
-        if clock_step is not None and msg.step > clock_step + FUTURE_STEPS:
-            # Taken as the last step, a step far ahead made every later sample of the plant "out of order" and
-            # silenced the controller for good (found by tests/test_fuzz.py).
-            self.diag.reject("feedback ignored", f"feedback step {msg.step} is from the future (clock at step "
-                                                 f"{clock_step})")
+        clock_step = self.step_clock.now()
+        future = self.step_clock.from_the_future(msg.step, clock_step)
+        if future:
+            self.diag.reject("feedback ignored", f"feedback {future}")
             return
         if clock_step is not None and msg.step + self.watchdog_periods < clock_step:
             # A sample older than the watchdog is stale: skipped. A controller that fell behind the plant
@@ -183,7 +176,13 @@ class DeadbeatNode(Node):
         if self.last_feedback_ns is None:
             return
         now = self.get_clock().now().nanoseconds
-        age_s = (now - self.last_feedback_ns) * 1e-9
+        clock_step = self.step_clock.now()
+        if clock_step is not None and self.last_step is not None:
+            # Under simulated time the age is counted in steps: /clock comes every few steps only, so a clock reading
+            # taken when the feedback arrived may be that many steps old, and a false fault would follow.
+            age_s = max(clock_step - self.last_step, 0) * self.sample_period_s
+        else:
+            age_s = (now - self.last_feedback_ns) * 1e-9
         if age_s <= self.watchdog_periods * self.sample_period_s:
             return
         if not self.faulted:
@@ -202,7 +201,7 @@ class DeadbeatNode(Node):
         cmd.step = step
         cmd.voltage = float(out.voltage_applied)
         self.command_pub.publish(cmd)
-        state = (int(out.mode), out.message)
+        state = (int(out.mode), out.message, None if math.isnan(out.reference) else out.reference)
         quiet = out.mode in (Mode.IDLE, Mode.HOLD)
         if quiet and state == self.last_state and step % self.state_period_steps:
             return  # holding, nothing changed: the state goes out every state_period_steps

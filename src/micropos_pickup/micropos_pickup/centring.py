@@ -50,15 +50,16 @@ samples, or in-range samples that do not surround the centre -> FAILED (centre t
 
 Settled: an axis is settled once its controller states have, over ``settle_samples`` consecutive steps (from the
 first such state to the latest; the controllers send their state only every few steps while they hold), carried our
-set-point as their reference and whose estimated position is within ``settle_band_m`` (0.05 um) of it, or within
+set-point as their reference and an estimated position within ``settle_band_m`` (0.05 um) of it, or within
 ``hold_band_m`` (0.5 um, room for a potentiometer's noisy estimate) while in MODE_HOLD (the deadbeat law also
-reports HOLD while it waits for a sliding table to stop, hence the band), or, before any set-point, in
-MODE_IDLE; both axes settled, then ``dwell_s`` more, then the measurement starts. After ``settle_timeout_s``
-it measures where the table stands (the set-points use the measured position anyway) and says so. A
-controller fault -> FAILED; a move during a measurement (MODE_APPROACH, or a new reference) -> the revolution
-is discarded and the table waited for again; breakaway pulses (MODE_BREAKAWAY: sub-micrometre corrections)
-are tolerated, counted and reported, the mean position over the revolution is used. No estimate for
-``pause_after_s`` while controller states keep coming -> PAUSED until estimates come back.
+reports HOLD while it waits for a sliding table to stop, hence the band), or, before any set-point, in MODE_IDLE;
+both axes settled, then ``dwell_s`` more, then the measurement starts. After ``settle_timeout_s`` it measures where
+the table stands (the set-points use the measured position anyway) and says so. A gap of more than
+``max(settle_samples, MAX_STATE_GAP_STEPS)`` steps between two states of an axis (a restarted controller, lost
+states) restarts its count. A controller fault -> FAILED; a move during a measurement (MODE_APPROACH, or a new
+reference) -> the revolution is discarded and the table waited for again; breakaway pulses (MODE_BREAKAWAY: sub-
+micrometre corrections) are tolerated, counted and reported, the mean position over the revolution is used. No
+estimate for ``pause_after_s`` while controller states keep coming -> PAUSED until estimates come back.
 """
 
 from __future__ import annotations
@@ -80,6 +81,8 @@ from micropos_plant.params import MACHINE_KINDS, MachineParams
 from micropos_plant.pickup import PickupArm
 
 # CentringStatus.STATE_* (micropos_msgs/msg/CentringStatus.msg)
+MAX_STATE_GAP_STEPS = 100
+"""Steps between two controller states of an axis beyond which (or beyond settle_samples) settling starts over."""
 STATE_IDLE = 0
 STATE_MEASURING = 1
 STATE_MOVING = 2
@@ -172,6 +175,7 @@ class _AxisTrack:
     mode: int = MODE_IDLE
     fault: bool = False
     settled_since: int | None = None   # step of the first of the consecutive settled states, None if not settled
+    gap: int = 0                       # steps between this axis' last two states
     sum_position: float = 0.0
     n_position: int = 0
 
@@ -402,6 +406,7 @@ class CentringController:
         mode = int(mode)
         track = self._axes[axis]
         previous_reference, previous_mode = track.reference, track.mode
+        track.gap = step - track.step if track.step is not None else 0
         track.step, track.reference, track.position, track.mode, track.fault = step, reference, position, mode, fault
         self._now = max(self._now, step)
         if self._phase_start is None:
@@ -445,8 +450,8 @@ class CentringController:
         return sent is None and track.mode == MODE_IDLE
 
     def _settling(self, axis: str, track: _AxisTrack) -> list:
-        if not self._settled(axis, track):
-            track.settled_since = None
+        if not self._settled(axis, track) or track.gap > max(self.settle_samples, MAX_STATE_GAP_STEPS):
+            track.settled_since = None   # not settled, or unobserved for too long (a restarted controller, lost states)
         elif track.settled_since is None:
             track.settled_since = track.step
         if all(t.settled_since is not None and t.step - t.settled_since + 1 >= self.settle_samples

@@ -22,6 +22,7 @@ from micropos_common import qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
+from micropos_common.step_clock import StepClock
 from micropos_msgs.action import Centre
 from micropos_msgs.msg import AxisReference, CentringStatus, ControllerState, PickupEstimate
 from micropos_pickup.centring import CentringController, Done, SetPoint, Status
@@ -29,9 +30,6 @@ from micropos_pickup.estimator import frequency_response, lag_s, tuning
 from micropos_plant.params import ParameterError, load_params
 from micropos_plant.pickup import PickupArm
 
-# How far ahead of the node's clock (the plant's step clock under simulated time) an input's step may be before it is
-# taken as malformed (1 s at 1 kHz).
-FUTURE_STEPS = 1000
 CONTROLLER_PARAMS = ("tolerance_m", "max_cycles", "machine_kind", "not_round_rms_m", "dwell_s", "estimator_preset",
                      "spindle_rpm")
 
@@ -58,6 +56,7 @@ class CentringNode(Node):
             raise StartupError(str(exc)) from exc
         self.add_on_set_parameters_callback(self._on_parameters)
         self.diag = Diagnostics(self, "centring")
+        self.step_clock = StepClock(self, self.machine.sample_period_s)
         self.reference_pubs = {a: self.create_publisher(AxisReference, topics.reference_topic(a), qos.LATCHED_QOS)
                                for a in topics.AXES}
         self.status_pub = self.create_publisher(CentringStatus, topics.CENTRING_STATUS, qos.STATUS_QOS)
@@ -98,22 +97,8 @@ class CentringNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs --------------------------------------------------------------------------------
-    def _from_the_future(self, step: int) -> str:
-        """Why ``step`` cannot be right: far ahead of this node's clock under simulated time ('' when it can be, and
-        always without simulated time).
-
-        The core takes its time from the steps it is fed: one far-future step from a malformed message stopped every
-        later centring (its dwell never ended) or silenced the estimates (found by tests/test_fuzz.py).
-        """
-        clock = self.get_clock()
-        if not getattr(clock, "ros_time_is_active", False):
-            return ""
-        clock_step = round(clock.now().nanoseconds * 1e-9 / self.machine.sample_period_s)  # 0 before any /clock
-        return f"step {step} is from the future (clock at step {clock_step})" if step > clock_step + FUTURE_STEPS \
-            else ""
-
     def on_estimate(self, msg: PickupEstimate) -> None:
-        future = self._from_the_future(msg.step)
+        future = self.step_clock.from_the_future(msg.step)
         if future:
             self.diag.reject("estimate rejected", future)
             return
@@ -126,7 +111,7 @@ class CentringNode(Node):
         self.act(actions)
 
     def on_controller_state(self, axis: str, msg: ControllerState) -> None:
-        future = self._from_the_future(msg.step)
+        future = self.step_clock.from_the_future(msg.step)
         if future:
             self.diag.reject("controller state rejected", f"axis {axis}: {future}")
             return

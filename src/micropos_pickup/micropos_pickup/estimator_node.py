@@ -18,14 +18,11 @@ from micropos_common import qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
+from micropos_common.step_clock import StepClock
 from micropos_msgs.msg import PickupEstimate, PickupSample
 from micropos_pickup.estimator import SKIP_OUT_OF_ORDER, PickupEstimator
 from micropos_plant.params import ParameterError, load_params
 from micropos_plant.pickup import PickupArm
-
-# How far ahead of the node's clock (the plant's step clock under simulated time) a sample's step may be before it
-# is taken as malformed (1 s at 1 kHz).
-FUTURE_STEPS = 1000
 
 
 class EstimatorNode(Node):
@@ -46,6 +43,7 @@ class EstimatorNode(Node):
         self.estimator = PickupEstimator(self.arm, preset, self.params)
         self.add_on_set_parameters_callback(self._on_parameters)
         self.diag = Diagnostics(self, "pickup")
+        self.step_clock = StepClock(self, self.params.sample_period_s)
         self.estimate_pub = self.create_publisher(PickupEstimate, topics.PICKUP_ESTIMATE, qos.STREAM_QOS)
         self.raw_sub = self.create_subscription(PickupSample, topics.PICKUP_RAW, self.on_raw, qos.STREAM_QOS)
 
@@ -57,15 +55,10 @@ class EstimatorNode(Node):
         return SetParametersResult(successful=True)
 
     def on_raw(self, msg: PickupSample) -> None:
-        clock = self.get_clock()
-        if getattr(clock, "ros_time_is_active", False):
-            # Under simulated time the clock is the plant's step clock (0 until the first /clock): a step far ahead
-            # of it is malformed. Taken as the last step it made every later sample "out of order" and stopped the
-            # filter for good (found by tests/test_fuzz.py).
-            clock_step = round(clock.now().nanoseconds * 1e-9 / self.params.sample_period_s)
-            if msg.step > clock_step + FUTURE_STEPS:
-                self.diag.reject("sample skipped", f"step {msg.step} is from the future (clock at step {clock_step})")
-                return
+        future = self.step_clock.from_the_future(msg.step)
+        if future:
+            self.diag.reject("sample skipped", future)
+            return
         try:
             out = self.estimator.update(msg.step, msg.deflection, bool(msg.over_range))
         except ValueError as exc:

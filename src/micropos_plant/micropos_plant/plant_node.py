@@ -93,6 +93,7 @@ class PlantNode(Node):
         self.period_ns = round(params.sample_period_s * 1e9)
         self.diag = Diagnostics(self, "plant")
         self.add_on_set_parameters_callback(self._on_parameters)
+        self.add_post_set_parameters_callback(self._after_parameters)
 
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK_QOS)
         self.feedback_pubs = [self.create_publisher(AxisFeedback, topics.feedback_topic(a), qos.STREAM_QOS)
@@ -128,10 +129,13 @@ class PlantNode(Node):
             self.rt_timer = None
 
     # -- parameters and services ---------------------------------------------------------------
-    def _on_parameters(self, params) -> SetParametersResult:
-        for param in params:  # its range is checked by rclpy before this is called
+    def _after_parameters(self, params) -> None:
+        """command_timeout_s needs no check beyond its declared range: applied once the whole set was accepted."""
+        for param in params:
             if param.name == "command_timeout_s":
                 self.command_timeout_s = param.value
+
+    def _on_parameters(self, params) -> SetParametersResult:
         pose = {p.name: p.value for p in params if p.name in POSE_PARAMS}
         if not pose:
             return SetParametersResult(successful=True)
@@ -161,6 +165,7 @@ class PlantNode(Node):
             return response
         self.end_step = self.machine.k + request.steps if request.steps > 0 else None
         self.running = True
+        self.clock_published = False   # every run starts with a /clock, whatever its first step
         self.pending = [None, None]
         self.absent = [False, False]
         response.accepted = True
@@ -251,6 +256,8 @@ class PlantNode(Node):
         if self.end_step is not None and self.machine.k >= self.end_step:
             self.running = False
             self.destroy_timer(self.rt_timer)
+            if self.machine.k % self.truth_period_steps:
+                self.publish_truth(self.machine.sample())   # the run's last step always goes out
 
     # -- publishing ----------------------------------------------------------------------------
     def publish_step(self) -> None:

@@ -70,7 +70,7 @@ def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = Tru
                                      qos.CLOCK_QOS)
         _hold_table(job)
         job.start_plant(0)
-        job.spin_until(lambda: len(steps) > 200, 30.0)  # warm-up
+        job.spin_until(lambda: bool(steps) and steps[-1] > 200, 30.0)  # warm-up: 200 steps
         pids = job.runner.pids()
         cpu0 = {n: _cpu_seconds(p) for n, p in pids.items()}
         k0, t0 = steps[-1], time.monotonic()
