@@ -54,11 +54,12 @@ def _run(priority, drop_privilege=False):
 
 
 def _can_fifo() -> bool:
+    policy, priority = os.sched_getscheduler(0), os.sched_getparam(0).sched_priority
     try:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(1))
     except PermissionError:
         return False
-    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
+    os.sched_setscheduler(0, policy, os.sched_param(priority))   # back to what the test process had
     return True
 
 
