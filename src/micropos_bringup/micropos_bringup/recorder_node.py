@@ -53,7 +53,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.subscription import Subscription
 
 from micropos_bringup.bag import BagWriteError, BagWriter
 from micropos_bringup.bag.metadata import parse_qos_profiles
@@ -92,19 +91,22 @@ class _RecordingBag(BagWriter):
 
 
 class _TakenByTheRecordingThread(CallbackGroup):
-    """The callback group of the recorded subscriptions: no executor runs a subscription of it.
+    """The callback group of the recorded subscriptions: no executor runs it (``can_execute`` is always False).
 
     The SingleThreadedExecutor then leaves these subscriptions out of its wait set, and the recording thread
     takes their messages itself (``take_message``): the executor's cost per wake-up (wait set, task, about 80 us,
-    several times a take) is not paid per message, nor per step. The subscriptions' QoS event handlers (rclpy
-    puts them in the same group: incompatible QoS or type warnings) still run, as in a reentrant group.
+    several times a take) is not paid per message, nor per step. The subscriptions' QoS event handlers, which
+    rclpy puts in the same group, do not run either: letting them run put them in the wait set and took the
+    recorder from 22-25 % to 52-57 % of a core in ``micropos bench graph``. The recorder subscribes with QoS
+    taken from the publishers' offers (``subscription_qos``), so they have nothing to warn about at
+    subscription; a publisher that appears later with an incompatible QoS is not warned about.
     """
 
     def can_execute(self, entity) -> bool:
-        return not isinstance(entity, Subscription)
+        return False
 
     def beginning_execution(self, entity) -> bool:
-        return not isinstance(entity, Subscription)
+        return False
 
     def ending_execution(self, entity) -> None:
         return None
