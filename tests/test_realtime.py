@@ -1,6 +1,7 @@
 """micropos_common.realtime: SCHED_FIFO on every thread of the process, or a clear refusal that changes nothing.
 
-Each case runs in a child process (``fork``), so the test process keeps its own scheduling.
+Each case runs in a fresh child process (``spawn``), so the test process keeps its own scheduling; a forked child
+of a test process that has rclpy running crashed in the garbage collection (native handles copied by fork).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def _child(priority, drop_privilege, queue) -> None:
 def _run(priority, drop_privilege=False):
     import resource
 
-    ctx = mp.get_context("fork")
+    ctx = mp.get_context("spawn")
     queue = ctx.Queue()
     if drop_privilege:
         old = resource.getrlimit(resource.RLIMIT_RTPRIO)
