@@ -58,9 +58,14 @@ class LockStepDriver:
     def run(self, steps: int, timeout_s: float = 60.0) -> list:
         assert self.ros.spin_until(self.start_client.service_is_ready, 20.0)
         assert self.ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in self.cmd_pubs), 20.0)
+        before = len(self.truth)
         future = self.start_client.call_async(self.StartRun.Request(steps=steps))
-        assert self.ros.spin_until(future.done, 10.0)
-        assert future.result().accepted, future.result().message
+        # The run may start without the answer reaching us: rmw_fastrtps gives a response up ("failed to send
+        # response (timeout): client will not receive response") when the service's reply writer has not matched
+        # this client's reader yet, though the request went through. The truth then shows the run going.
+        assert self.ros.spin_until(lambda: future.done() or len(self.truth) > before, 10.0), "no answer and no run"
+        if future.done():
+            assert future.result().accepted, future.result().message
         assert self.ros.spin_until(lambda: self.truth and self.truth[-1].step >= steps, timeout_s), \
             f"got {len(self.truth)} truth messages"
         return self.truth
