@@ -157,27 +157,16 @@ class GraphJob:
             raise JobError("the graph did not subscribe to the job's publishers in time")
 
     def start_plant(self, steps: int) -> None:
-        from rosgraph_msgs.msg import Clock
-
-        from micropos_common import qos, topics
+        from micropos_common import topics
         from micropos_msgs.srv import StartRun
 
         client = self.node.create_client(StartRun, topics.START_RUN_SERVICE)
         if not self.spin_until(client.service_is_ready, 20.0):
             raise JobError("the plant's start service did not appear")
-        # A run can start without its answer reaching the job: rmw_fastrtps gives a response up ("failed to send
-        # response (timeout)") when the service's reply writer has not matched the client yet. A /clock then
-        # shows the run going.
-        ticks: list[int] = []
-        sub = self.node.create_subscription(Clock, topics.CLOCK, lambda m: ticks.append(1), qos.CLOCK_QOS)
-        try:
-            future = client.call_async(StartRun.Request(steps=steps))
-            if not self.spin_until(lambda: future.done() or ticks, 10.0):
-                raise JobError("the plant did not answer the start request, nor start")
-            self.spin_until(future.done, 2.0)   # a refusal (a run already going) still gets its say
-        finally:
-            self.node.destroy_subscription(sub)
-        if future.done() and not future.result().accepted:
+        future = client.call_async(StartRun.Request(steps=steps))
+        if not self.spin_until(future.done, 10.0):
+            raise JobError("the plant did not answer the start request")
+        if not future.result().accepted:
             raise JobError(f"the plant refused to start: {future.result().message}")
 
     def close(self) -> dict:
