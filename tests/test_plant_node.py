@@ -132,3 +132,43 @@ def test_an_absent_controller_is_waited_for_once_then_held_at_zero(ros, launch_n
     assert took < 0.5 * 300 / 10  # far from one timeout per step
     assert any("command missing" in k for k in driver.statuses()), driver.statuses()
     assert plant.stop() == 0
+
+
+def test_a_stalled_plant_process_does_not_blame_the_controllers(ros, launch_node):
+    # The plant is SIGSTOPped for longer than its command timeout, and y's command for that step comes only just
+    # after it runs again: the time the plant itself could not run does not count against the controllers, so
+    # no "command missing" and no 0 V step. (Counted, the timeout check that runs first after SIGCONT fires.)
+    import os
+    import signal
+    import threading
+
+    from helpers.lockstep import scripted_voltage
+
+    plant = launch_node("micropos_plant", "plant_node", "-p", "command_timeout_s:=1.0")
+    driver = LockStepDriver(ros)
+    stopped = threading.Event()
+
+    def hold_back_y_at_100(i, k):
+        if i == 1 and k == 100 and not stopped.is_set():
+            os.kill(plant.proc.pid, signal.SIGSTOP)
+            stopped.set()
+            return True     # answered by the thread below, after SIGCONT
+        return False
+
+    def resume():
+        stopped.wait(60.0)
+        time.sleep(1.5)
+        os.kill(plant.proc.pid, signal.SIGCONT)
+        time.sleep(0.02)
+        driver.cmd_pubs[1].publish(driver.AxisCommand(step=100, voltage=scripted_voltage(1, 100)))
+
+    driver.skip = hold_back_y_at_100
+    thread = threading.Thread(target=resume, daemon=True)
+    thread.start()
+    truth = driver.run(300)
+    thread.join(5.0)
+    assert stopped.is_set()
+    assert not any("command missing" in k for k in driver.statuses()), driver.statuses()
+    by_step = {m.step: m for m in truth}
+    assert all(by_step[k + 1].y_voltage == scripted_voltage(1, k) for k in range(95, 110))
+    assert plant.stop() == 0

@@ -41,6 +41,8 @@ from micropos_msgs.srv import SetPartPose, StartRun
 from micropos_plant.machine import Machine
 from micropos_plant.params import ParameterError, load_params
 
+STALL_S = 0.5
+"""A gap this long between two runs of the 50 ms command-timeout check means the plant's own process was stalled."""
 POSE_PARAMS = ("part_offset_x_m", "part_offset_y_m", "part_orientation_rad")
 
 
@@ -114,6 +116,7 @@ class PlantNode(Node):
         self.absent = [False, False]
         self.latest = [0.0, 0.0]
         self.wait_since = 0.0
+        self.last_check: float | None = None
         self.wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.dropped = 0
         if self.mode == "lock-step":
@@ -208,7 +211,15 @@ class PlantNode(Node):
             self.advance()
 
     def on_timeout_check(self) -> None:
-        if not self.running or time.monotonic() - self.wait_since < self.command_timeout_s:
+        now = time.monotonic()
+        gap = now - self.last_check if self.last_check is not None else 0.0
+        self.last_check = now
+        if gap > STALL_S:
+            # This process itself did not run for `gap` (the machine or the host stalled it, not a controller): that
+            # time does not count against the commands, and the ones that arrived meanwhile are taken first.
+            self.wait_since += gap
+            return
+        if not self.running or now - self.wait_since < self.command_timeout_s:
             return
         missing = [i for i in (0, 1) if self.pending[i] is None]
         for i in missing:
