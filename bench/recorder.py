@@ -204,14 +204,10 @@ def _recorder_command(bag_dir: Path, compression: str, queue_depth: int) -> list
             "-p", f"compression:={compression}", "-p", f"topics:={names}", "-p", f"queue_depth:={queue_depth}"]
 
 
-def _cpu_seconds(pid: int) -> float:
-    """User + system CPU time of a process so far (s), from /proc."""
-    fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
-    return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
-
-
 def trial(kind: str, rate: float, seconds: float, work: Path, compression: str, queue_depth: int,
           env: dict) -> dict:
+    from micropos_bringup.pingpong import process_cpu_seconds
+
     tag = f"{kind}_{int(rate)}"
     bag_dir = work / tag
     sink_out = work / f"{tag}.sink.json"
@@ -228,11 +224,11 @@ def trial(kind: str, rate: float, seconds: float, work: Path, compression: str, 
         started = pub_out.with_suffix(".started")
         while not started.exists() and publisher.poll() is None:
             time.sleep(0.01)
-        cpu0 = _cpu_seconds(subscriber.pid)
+        cpu0 = process_cpu_seconds(subscriber.pid)
         if publisher.wait(timeout=seconds * 4 + 60) != 0:
             raise RuntimeError(f"bench publisher failed with status {publisher.returncode}")
         time.sleep(1.0)
-        cpu = _cpu_seconds(subscriber.pid) - cpu0
+        cpu = process_cpu_seconds(subscriber.pid) - cpu0
     finally:
         if subscriber.poll() is None:
             subscriber.send_signal(signal.SIGINT)

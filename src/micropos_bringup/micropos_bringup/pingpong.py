@@ -204,8 +204,8 @@ def _callback_groups(kind: str, n: int) -> list:
     return [MutuallyExclusiveCallbackGroup() for _ in range(n)]
 
 
-def _proc_cpu_s(pid: int) -> float:
-    """User + system CPU seconds of process ``pid`` (all its threads), from /proc/<pid>/stat."""
+def process_cpu_seconds(pid: int) -> float:
+    """User + system CPU seconds of process ``pid`` (all its threads), from /proc/<pid>/stat (clock ticks, 10 ms)."""
     with open(f"/proc/{pid}/stat", "rb") as fh:
         fields = fh.read().rsplit(b")", 1)[1].split()
     return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
@@ -323,7 +323,7 @@ class _PingSide:
     def cpu_snapshot(self) -> dict[str, float]:
         snap = {"ping": time.process_time()}
         for i, pid in enumerate(self.pong_pids):
-            snap[f"pong_{i}"] = _proc_cpu_s(pid)
+            snap[f"pong_{i}"] = process_cpu_seconds(pid)
         return snap
 
     def start(self) -> None:

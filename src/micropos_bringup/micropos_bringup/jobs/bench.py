@@ -29,12 +29,12 @@ MID = 0.0025
 
 
 def _cpu_seconds(pid: int) -> float:
-    import psutil
+    """CPU seconds of a node process so far; NaN once it is gone."""
+    from micropos_bringup.pingpong import process_cpu_seconds
 
     try:
-        t = psutil.Process(pid).cpu_times()
-        return t.user + t.system
-    except psutil.Error:
+        return process_cpu_seconds(pid)
+    except OSError:
         return float("nan")
 
 
