@@ -216,3 +216,74 @@ def test_compute_histogram_quantiles_and_maximum():
         h.quantile_ns(0.0)
     with pytest.raises(ValueError):
         ComputeHistogram(resolution_ns=0)
+
+
+def _two_axis_coarse_step(seed: int, lag: int, dy: float, law: str = "deadbeat") -> tuple[np.ndarray, ...]:
+    """The centring's coarse step on the exact plant with its stage coupling: x moves 1.2 mm, y by ``dy`` (m), the
+    y set-point ``lag`` steps after the x one (before it when negative: the graph delivers them when it does).
+    Returns the last 500 steps' (voltages (500, 2), true positions (500, 2)), the final modes (2,) and the final
+    errors (2,) (m)."""
+    from micropos_plant.machine import Machine
+
+    start = 2.5e-3
+    machine = Machine(PARAMS, seed, initial_position_m=(start, start))
+    cx, cy = (make_controller(law, PARAMS.axes[a], T, 2.5) for a in ("x", "y"))
+    for _ in range(300):                              # at rest, no set-point yet
+        s = machine.sample()
+        cx.update(s.x_measured)
+        cy.update(s.y_measured)
+        machine.step(0.0, 0.0)
+    targets = (start - 1.2e-3, start + dy)
+    volts, pos = [], []
+    for k in range(min(lag, 0), 4000):
+        if k == 0:
+            cx.set_reference(targets[0])
+        if k == lag:
+            cy.set_reference(targets[1])
+        s = machine.sample()
+        ox, oy = cx.update(s.x_measured), cy.update(s.y_measured)
+        assert abs(ox.voltage_applied) <= 2.5 and abs(oy.voltage_applied) <= 2.5
+        machine.step(ox.voltage_applied, oy.voltage_applied)
+        volts.append((ox.voltage_applied, oy.voltage_applied))
+        pos.append((s.x_position, s.y_position))
+    errors = np.array(pos[-1]) - np.array(targets)
+    return np.array(volts[-500:]), np.array(pos[-500:]), np.array([int(ox.mode), int(oy.mode)]), errors
+
+
+# (plant seed, steps from the x set-point to the y one, y move m): the first two are cases where the law before
+# this test let y run into a +-60 nm limit cycle at +-U (an approach from rest over ~100 nm, braking back and forth
+# on an estimate that the stick-slip misleads); the rest are spread around them
+@pytest.mark.parametrize(("seed", "lag", "dy"), [(603, 269, 1.03e-7), (578, 132, -7.6e-8), (4, 0, 4.3e-8),
+                                                 (11, -40, -1.5e-7), (29, 600, 3.0e-7), (77, 1000, -2.2e-7)])
+def test_a_coarse_step_with_a_sub_micrometre_move_on_the_other_axis_ends_at_rest_on_both(seed, lag, dy):
+    volts, pos, modes, errors = _two_axis_coarse_step(seed, lag, dy)
+    assert np.all(modes == int(Mode.HOLD)), (modes, errors)
+    assert np.all(volts == 0.0)                          # the last half second: 0 V on both, no hunting
+    assert np.all(np.ptp(pos, axis=0) == 0.0)            # the slides hold the table still
+    assert np.all(np.abs(errors) <= 1e-7), errors
+
+
+@pytest.mark.parametrize("axis", ["x", "y"])
+@pytest.mark.parametrize("distance", [6e-8, 1e-7, 2e-7, 4e-7, 1e-6, 3e-6, -1.5e-7, -8e-7])
+def test_short_moves_from_rest_end_at_rest_inside_the_band(axis, distance):
+    fr = 2.5e-3
+    run = simulate_step(PARAMS, "deadbeat", axis, fr, fr + distance, 2.5, "lvdt", min_time_bound_s=1.0,
+                        hold_s=0.6, max_duration_s=1.0)
+    assert run.modes[-1] == int(Mode.HOLD)
+    assert np.all(run.voltages[-300:] == 0.0) and np.ptp(run.positions[-300:]) == 0.0
+    assert abs(run.positions[-1] - (fr + distance)) <= run.controller.hold_band_m
+    # never more than one reversal braked in a short move: the pulses make it, not a back-and-forth approach
+    assert np.count_nonzero(np.diff(np.sign(run.voltages[run.voltages != 0.0])) != 0) <= 2
+
+
+def test_an_approach_that_hunts_on_a_plant_unlike_its_model_stops_and_rests_at_zero_volts():
+    # a heavier, stronger x slide (mass x1.234, fs x0.988, fc x0.973, Kt x1.100): without the reversal limit the
+    # law hunted around the set-point at +-U for good after this 0.73 mm move (54% of the steps at rest saturated)
+    x = PARAMS.axes["x"].perturbed(moving_mass_kg=1.2338, static_friction_n=0.9883, coulomb_friction_n=0.9729,
+                                   torque_constant_nm_per_a=1.1002)
+    plant = PARAMS.with_changes(axes={**PARAMS.axes, "x": x})
+    run = simulate_step(PARAMS, "deadbeat", "x", 0.005, 0.005 - 7.318e-4, 2.5, plant_params=plant, seed=21,
+                        min_time_bound_s=1.0, max_duration_s=2.0, hold_s=0.5)
+    assert run.modes[-1] == int(Mode.HOLD)
+    assert np.all(run.voltages[-400:] == 0.0) and np.ptp(run.positions[-400:]) == 0.0
+    assert run.metrics["final_error_m"] <= 1e-7

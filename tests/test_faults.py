@@ -387,10 +387,6 @@ def centring_run(tmp_path_factory):
                   "command_timeout_s": COMMAND_TIMEOUT_S},
         "pickup_estimator": {"spindle_rpm": RPM},
         "centring": {"spindle_rpm": RPM, "max_cycles": 6},
-        # The LP reference law: after this coarse step the default surface law left y in APPROACH 57 nm off its
-        # set-point for good in 2 of 3 runs, and the centring discarded every revolution (README, known limits;
-        # issue 12). This test is about the estimator's loss and the coarse step, not the law.
-        "deadbeat_x": {"law": "deadbeat_lp"}, "deadbeat_y": {"law": "deadbeat_lp"},
     }
     nodes = ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring")
     out: dict = {}

@@ -95,12 +95,6 @@ class ApproachStrategy(ABC):
         """Forget what the strategy remembers of the current move (a new set-point, a settle, a fault)."""
         return None
 
-    def starts_from_rest(self, x: np.ndarray, d: float, x_ss: np.ndarray, f: float,
-                         first: tuple[float, float]) -> bool:
-        """Whether the strategy itself makes this move from rest (else the law breaks away with a pulse when one
-        reaches the set-point). Default: never, pulses first (the LP reference's behaviour)."""
-        return False
-
     @abstractmethod
     def step(self, x: np.ndarray, d: float, x_ss: np.ndarray, f: float, first: tuple[float, float],
              error_m: float, moving: bool) -> ApproachStep | None:
@@ -238,13 +232,6 @@ class SurfaceApproach(ApproachStrategy):
             return None
         t_stop = k.tau * math.log1p(w0 / k.v_f)
         return int(math.ceil(t_stop / k.sample_period_s)) + 4
-
-    def starts_from_rest(self, x, d, x_ss, f, first):
-        """True when the surface wants at least the breakaway voltage ``first`` as the first input: a move the
-        braking curve can make; shorter moves are left to the law's breakaway pulses."""
-        e0, w0 = self.predicted(x, d, float(x_ss[0]), f)
-        lo = first[0] if d > 0 else -first[1]
-        return self.g(lo, e0, w0)[0] < 0.0
 
     def step(self, x, d, x_ss, f, first, error_m, moving):
         e0, w0 = self.predicted(x, d, float(x_ss[0]), f)

@@ -25,12 +25,16 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    velocity reversal; milliseconds a step). The brake margin (default 50%) makes either start braking early
    enough for a plant 20% heavier and weaker than the model, at a cost of about 5% in time. Both end where the
    deadbeat sequence fits the saturation, and 1. takes over. From rest the first input must break the slide
-   away: ``d u[0] >= (1 + breakaway margin) fs / (N/V)``; a move too short for the approach from rest (the surface
-   would ask less than that; for the LP: any move a pulse reaches) is made by a breakaway pulse (4.), at once
-   when the error is clearly outside the hold band (more than twice the band plus 6 sensor sigmas), else after
-   measuring the rest position. A slide without static friction to break is captured from rest directly. A table
-   moving away from the set-point is first stopped; one found stuck during the approach (8 measurements within
-   6 sensor sigmas) goes to 3.
+   away: ``d u[0] >= (1 + breakaway margin) fs / (N/V)``; a move a pulse reaches (4 periods at U: 8 um on x and
+   17 um on y at 2.5 V for the default model) is made by a breakaway pulse (4.), at once when the error is clearly
+   outside the hold band (more than twice the band plus 6 sensor sigmas), else after measuring the rest
+   position. (An approach from rest over a few hundred nanometres, braking at ``Ub`` above the breakaway voltage,
+   ends with the table breaking away backwards, and the observer, which sees the slide stick and break every
+   step, follows it only loosely: a 60 nm limit cycle at +-U.) The approach plans from rest with zero velocity
+   when the observer says the table is at rest: its sub-threshold velocity is sensor noise. A slide without
+   static friction to break is captured from rest directly. A table moving away from the set-point is first
+   stopped; an approach that has to do so a third time is hunting (the model is too far from the slide) and,
+   like one found stuck (8 measurements within 6 sensor sigmas), goes to 3.
 3. **HOLD** (settle, then hold): 0 V while the table comes to rest, then the mean of ``M`` measurements (``M``
    from the sensor noise) is its rest position. Inside the hold band (default 50 nm for an LVDT-class sensor) the
    law holds 0 V: the slide's static friction holds the table, no hunting. A drift beyond twice the band in HOLD
@@ -83,6 +87,8 @@ _PULSES_PER_WIDENING = 4
 _MAX_BAND_M = 5e-7
 #: measurements whose spread within 6 sensor sigmas shows a stuck table, whatever the observer says
 _STATIONARY_SAMPLES = 8
+#: reversals (moving away from the set-point) one approach may brake before it is taken for hunting
+_MAX_REVERSALS = 2
 
 
 class DeadbeatLaw(AxisController):
@@ -188,12 +194,16 @@ class DeadbeatLaw(AxisController):
         self._pulses = 0
         self._approach_steps = 0
         self._approach_from: float | None = None
+        self._reversals = 0
+        self._braking_back = False
 
     def _on_new_reference(self) -> None:
         self._band = self.hold_band_m
         self._pulses = 0
         self._phase = _APPROACH
         self._approach_steps = 0
+        self._reversals = 0
+        self._braking_back = False
         self.approach.reset()
         self._queue = []
         self._samples.clear()
@@ -279,6 +289,10 @@ class DeadbeatLaw(AxisController):
         om_eps = self.velocity_threshold_m_s / r
         error_m = self._reference - r * float(x[0])
         moving = abs(float(x[1])) > om_eps
+        if not moving:
+            # at rest by the observer's verdict: plan from rest, not from the estimate's sub-threshold velocity
+            # (sensor noise through the observer; a surface fed it may take a 100 nm move for a long one)
+            x = np.array([float(x[0]), 0.0, float(x[2])])
         if self._approach_steps == 0:
             self._approach_from = self._recent[-1] if self._recent else None
         self._approach_steps += 1
@@ -292,12 +306,18 @@ class DeadbeatLaw(AxisController):
             return self._enter_settle("at rest near the set-point")
         d = 1.0 if error_m > 0 else -1.0
         x_ss, u_ss, f = self._targets(d)
+        was_braking_back, self._braking_back = self._braking_back, False
         if self.friction_compensation and not moving:
             first = (self.breakaway_voltage, u_sat) if d > 0 else (-u_sat, -self.breakaway_voltage)
         else:
             first = (-u_sat, u_sat)
         if moving and d * x[1] < 0:
             # moving away from the set-point: stop first (the plans assume no reversal)
+            if not was_braking_back:
+                self._reversals += 1
+                if self._reversals > _MAX_REVERSALS:
+                    return self._enter_settle(f"hunting: {self._reversals} reversals in one approach")
+            self._braking_back = True
             self.approach.reset()
             u_stop = -float(self.model.ad[1] @ x + self.model.ed[1, 0] * f) / float(self.model.bd[1, 0])
             return LawCommand(u_stop, Mode.APPROACH, "braking: moving away from the set-point")
@@ -310,7 +330,7 @@ class DeadbeatLaw(AxisController):
                 self._capture_target = (x_ss, u_ss, f)
                 self._capture_left = self.model.order
                 return self._capture(x)
-        if not moving and self._pulse_reaches(error_m) and not self.approach.starts_from_rest(x, d, x_ss, f, first):
+        if not moving and self._pulse_reaches(error_m):
             # too short a move for the approach: a breakaway pulse, at once when the error is clearly outside the
             # band (the table is at rest: the observer says so), else after measuring the rest position
             if abs(error_m) > 2.0 * self._band + 6.0 * self.sensor_sigma_m:
@@ -366,6 +386,8 @@ class DeadbeatLaw(AxisController):
 
     def _enter_settle(self, why: str | None) -> LawCommand:
         self._phase = _SETTLE
+        self._reversals = 0
+        self._braking_back = False
         self._samples.clear()
         self._settle_wait = 0
         self.approach.reset()
