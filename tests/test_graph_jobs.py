@@ -58,3 +58,11 @@ def test_centring_through_the_graph(tmp_path):
     assert summary["true_final_eccentricity_m"] <= 1e-7
     assert abs(summary["measured_final_eccentricity_m"] - summary["true_final_eccentricity_m"]) <= 2e-8
     assert summary["estimator_rms_ratio"] < 1.0  # the filter beats the raw pick-up while the table is still
+    # both controllers measured every step of the run: compute figures of the worse axis, and of each
+    by_axis = summary["law_compute_by_axis"]
+    for axis in ("x", "y"):
+        f = by_axis[axis]
+        assert f["law_compute_steps"] >= summary["final_step"], (axis, f, summary["final_step"])
+        assert 0.0 < f["law_compute_p50_s"] <= f["law_compute_p99_s"] <= f["law_compute_max_s"]
+        assert 0.0 < f["law_compute_cpu_p50_s"] <= f["law_compute_cpu_p99_s"] <= f["law_compute_cpu_max_s"]
+    assert summary["law_compute_p99_s"] == max(by_axis[a]["law_compute_p99_s"] for a in ("x", "y"))

@@ -91,18 +91,21 @@ def test_out_of_range_runtime_parameter_is_refused_and_changes_nothing(ros, laun
     from rcl_interfaces.srv import GetParameters, SetParameters
     from rclpy.parameter import Parameter
 
-    launch_node("micropos_plant", "plant_node")
+    plant = launch_node("micropos_plant", "plant_node")
     node = ros.node("param_client")
     set_client = node.create_client(SetParameters, "/plant/set_parameters")
     get_client = node.create_client(GetParameters, "/plant/get_parameters")
     assert ros.spin_until(lambda: set_client.service_is_ready() and get_client.service_is_ready(), 20.0)
     req = SetParameters.Request(parameters=[Parameter("part_offset_x_m", value=0.5).to_parameter_msg()])
     fut = set_client.call_async(req)
-    assert ros.spin_until(fut.done, 10.0)
-    result = fut.result().results[0]
-    assert not result.successful and "part_offset_x_m" in result.reason, result.reason
+    # the answer, or the plant's word that rmw dropped it after serving the request (a Fast DDS discovery race, seen
+    # on a loaded machine); either way the value read back below shows whether it was refused
+    assert ros.spin_until(lambda: fut.done() or plant.gave_up_a_response(), 10.0), plant.output()
+    if fut.done():
+        result = fut.result().results[0]
+        assert not result.successful and "part_offset_x_m" in result.reason, result.reason
     fut = get_client.call_async(GetParameters.Request(names=["part_offset_x_m"]))
-    assert ros.spin_until(fut.done, 10.0)
+    assert ros.spin_until(fut.done, 10.0), plant.output()
     assert fut.result().values[0].double_value == 0.0
 
 

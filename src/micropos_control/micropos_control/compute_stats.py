@@ -12,6 +12,9 @@ from __future__ import annotations
 
 import math
 
+#: the name (after ``<node>: ``) of the controller's /diagnostics status carrying these figures
+COMPUTE_STATUS = "law compute"
+
 
 class ComputeHistogram:
     """Counts of compute times (ns) in ``bins`` bins of ``resolution_ns``, an overflow bin and the exact maximum."""

@@ -46,14 +46,13 @@ from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
 from micropos_common.step_clock import StepClock
-from micropos_control.compute_stats import ComputeHistogram
+from micropos_control.compute_stats import COMPUTE_STATUS, ComputeHistogram
 from micropos_control.interface import MeasurementError, Mode, SetpointError
 from micropos_control.laws import LAWS, make_controller
 from micropos_msgs.msg import AxisCommand, AxisFeedback, AxisReference, ControllerState
 from micropos_plant.params import ParameterError, load_params
 
-#: the /diagnostics status (``<node>: law compute``) with the compute-time distribution, and its period (wall s)
-COMPUTE_STATUS = "law compute"
+#: the period (wall s) of the /diagnostics status ``<node>: law compute`` with the compute-time distribution
 COMPUTE_REPORT_PERIOD_S = 1.0
 
 

@@ -21,6 +21,9 @@ def add_parser(sub) -> None:
     r.add_argument("--hog", action="store_true", help="also with a CPU hog pinned to core 0")
     r.add_argument("--priority", type=int, default=0,
                    help="also with the plant and both controllers under SCHED_FIFO at this priority (1..98)")
+    r.add_argument("--centring", action="store_true",
+                   help="a whole centring (estimator and centring node too) instead of holding for --seconds")
+    r.add_argument("--rpm", type=float, default=30.0, help="spindle speed of the --centring run (rpm)")
     r.add_argument("--out", default=None)
     r.add_argument("--json", action="store_true")
     r.set_defaults(func=run_realtime)
@@ -42,13 +45,15 @@ def _show(d: dict, as_json: bool) -> None:
     if as_json:
         print(json.dumps(d))
         return
+    def shown(v) -> str:
+        return f"{v:.4g}" if isinstance(v, float) else str(v)
+
     for k, v in d.items():
         if isinstance(v, dict):
-            text = ", ".join(f"{n} {x:.0f}" for n, x in v.items())
-        elif isinstance(v, float):
-            text = f"{v:.4g}"
+            text = ", ".join(f"{n} {x:.0f}" if isinstance(x, float) and k != "centring" else f"{n} {shown(x)}"
+                             for n, x in v.items())
         else:
-            text = str(v)
+            text = shown(v)
         print(f"  {k:<28} {text}")
 
 
@@ -65,7 +70,7 @@ def run_graph(args) -> int:
 
 def run_realtime(args) -> int:
     from micropos_bringup.cli.run_cmd import default_run_dir
-    from micropos_bringup.jobs.bench import realtime
+    from micropos_bringup.jobs.bench import realtime, realtime_centring
 
     if not _check_seconds(args):
         return 2
@@ -73,12 +78,19 @@ def run_realtime(args) -> int:
         print(f"micropos bench realtime: --priority {args.priority} must be in [1, 98] (0: not measured)",
               file=sys.stderr)
         return 2
+    if not (math.isfinite(args.rpm) and 0.1 <= args.rpm <= 60.0):
+        print(f"micropos bench realtime: --rpm {args.rpm} must be in [0.1, 60]", file=sys.stderr)
+        return 2
     run_dir = default_run_dir("bench-realtime", args.out)
     out = {}
     for priority in (0, args.priority) if args.priority else (0,):
         for hog in (False, True) if args.hog else (False,):
             name = ("hog" if hog else "idle") + (f"_fifo{priority}" if priority else "")
-            out[name] = realtime(args.seconds, run_dir / name, hog, _progress(args), priority=priority)
+            if args.centring:
+                out[name] = realtime_centring(run_dir / name, hog, _progress(args), priority=priority,
+                                              rpm=args.rpm)
+            else:
+                out[name] = realtime(args.seconds, run_dir / name, hog, _progress(args), priority=priority)
     if args.json:
         print(json.dumps(out if len(out) > 1 else out["idle"]))
     else:

@@ -8,9 +8,12 @@ pair (AxisFeedback -> AxisCommand).
 ``real_time_factor`` = simulated seconds per wall second = steps_per_s x T.
 
 :func:`realtime`: plant in real-time mode (1 kHz wall timer) with both controllers holding their
-axis; the job reads the sender timestamps of /table/x/feedback and /table/x/command (MessageInfo
-source_timestamp, ns): latency = command(k) sent - feedback(k) sent; a deadline is missed when two
-feedback samples are more than 1.5 T apart (``late_periods``: the first 200 of them, step and interval).
+axis; :func:`realtime_centring`: the same plant and controllers through a whole centring (estimator and centring
+node as well). The job reads the sender timestamps of /table/x/feedback and /table/x/command (MessageInfo
+source_timestamp, ns): latency = command(k) sent - feedback(k) sent; a deadline is missed when the feedback of
+steps k-1 and k went out more than 1.5 T apart (``late_periods``: the first 200 of them, step and interval;
+``late_phase_ms``: their step modulo 1000, where bursts from a one-second timer would line up; a sample the job's
+subscription dropped is no miss, ``received_fraction`` says how many arrived).
 Optionally with a CPU hog pinned to core 0, and with the plant and both controllers under SCHED_FIFO
 (``priority``, micropos_common.realtime).
 """
@@ -104,26 +107,72 @@ while os.getppid() == parent:
 """
 
 
-def realtime(seconds: float, run_dir: Path, hog: bool = False, progress=None, priority: int = 0) -> dict:
-    from micropos_common import qos, topics
-    from micropos_msgs.msg import AxisCommand, AxisFeedback
+class _StepStamps:
+    """Sender timestamps (MessageInfo ``source_timestamp``, ns) of /table/x/feedback and /table/x/command by step."""
 
-    fb: dict[int, int] = {}
-    cmd: dict[int, int] = {}
-    hog_proc = None
-    overrides = {"plant": {"mode": "real-time"}}
+    def __init__(self):
+        self.feedback: dict[int, int] = {}
+        self.command: dict[int, int] = {}
+
+    def attach(self, job: GraphJob) -> None:
+        from micropos_common import qos, topics
+        from micropos_msgs.msg import AxisCommand, AxisFeedback
+
+        job.node.create_subscription(AxisFeedback, topics.feedback_topic("x"),
+                                     lambda m, info: self.feedback.setdefault(m.step, info["source_timestamp"]),
+                                     qos.STREAM_QOS)
+        job.node.create_subscription(AxisCommand, topics.command_topic("x"),
+                                     lambda m, info: self.command.setdefault(m.step, info["source_timestamp"]),
+                                     qos.STREAM_QOS)
+
+    def timing(self, skip_steps: int = 500) -> dict:
+        """Periods, misses (an interval > 1.5 T) and latencies after the first ``skip_steps`` (start-up)."""
+        fb, cmd = self.feedback, self.command
+        ks = sorted(k for k in fb if k >= skip_steps)
+        # the period of step k: its feedback's stamp minus step k-1's, where the job received both (a sample its
+        # subscription dropped on a busy machine is not a deadline the plant missed)
+        pairs = [k for k in ks if k - 1 in fb and k - 1 >= skip_steps]
+        intervals = np.array([(fb[k] - fb[k - 1]) * 1e-9 for k in pairs], dtype=float)
+        late = intervals > 1.5e-3
+        misses = int(np.sum(late))
+        lat = np.array([(cmd[k] - fb[k]) * 1e-9 for k in ks if k in cmd])
+        answered = len(lat) / len(ks) if ks else 0.0
+        late_steps = [pairs[i] for i in np.flatnonzero(late)]
+        return {"periods": len(intervals),
+                "received_fraction": len(ks) / (ks[-1] - ks[0] + 1) if ks else 0.0,
+                "deadline_miss_fraction": misses / len(intervals) if len(intervals) else float("nan"),
+                "period_p50_s": float(np.median(intervals)) if len(intervals) else float("nan"),
+                "period_max_s": float(intervals.max()) if len(intervals) else float("nan"),
+                "latency_p50_s": float(np.percentile(lat, 50)) if len(lat) else float("nan"),
+                "latency_p99_s": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
+                "answered_fraction": answered,
+                # where in the second the misses fall: bursts at one phase point to a 1 s timer
+                "late_phase_ms": [k % 1000 for k in late_steps[:200]],
+                "late_periods": [(pairs[i], float(intervals[i])) for i in np.flatnonzero(late)[:200]]}
+
+
+def _realtime_overrides(priority: int) -> dict:
+    overrides: dict[str, dict] = {"plant": {"mode": "real-time"}}
     if priority:
         for name in ("plant", "deadbeat_x", "deadbeat_y"):
             overrides.setdefault(name, {})["realtime_priority"] = priority
-    with GraphJob(("plant", "deadbeat_x", "deadbeat_y"), overrides, run_dir, None, progress) as job:
-        node = job.node
-        node.create_subscription(AxisFeedback, topics.feedback_topic("x"),
-                                 lambda m, info: fb.setdefault(m.step, info["source_timestamp"]), qos.STREAM_QOS)
-        node.create_subscription(AxisCommand, topics.command_topic("x"),
-                                 lambda m, info: cmd.setdefault(m.step, info["source_timestamp"]), qos.STREAM_QOS)
+    return overrides
+
+
+def _hog():
+    return subprocess.Popen([sys.executable, "-c", _HOG], stdin=subprocess.DEVNULL)
+
+
+def realtime(seconds: float, run_dir: Path, hog: bool = False, progress=None, priority: int = 0) -> dict:
+    """The plant on its 1 kHz wall timer, both controllers holding the table for ``seconds`` (module docstring)."""
+    stamps = _StepStamps()
+    hog_proc = None
+    with GraphJob(("plant", "deadbeat_x", "deadbeat_y"), _realtime_overrides(priority), run_dir, None,
+                  progress) as job:
+        stamps.attach(job)
         _hold_table(job)
         if hog:
-            hog_proc = subprocess.Popen([sys.executable, "-c", _HOG], stdin=subprocess.DEVNULL)
+            hog_proc = _hog()
         try:
             job.start_plant(int((seconds + 1.0) * 1000))
             job.session.spin(seconds + 1.5)
@@ -131,18 +180,35 @@ def realtime(seconds: float, run_dir: Path, hog: bool = False, progress=None, pr
             if hog_proc is not None:
                 hog_proc.kill()
                 hog_proc.wait()
-    ks = sorted(k for k in fb if k >= 500)  # the first half second is start-up
-    stamps = np.array([fb[k] for k in ks], dtype=float) * 1e-9
-    intervals = np.diff(stamps)
-    late = intervals > 1.5e-3
-    misses = int(np.sum(late))
-    lat = np.array([(cmd[k] - fb[k]) * 1e-9 for k in ks if k in cmd])
-    answered = len(lat) / len(ks) if ks else 0.0
-    return {"seconds": seconds, "hog": hog, "realtime_priority": priority, "periods": len(intervals),
-            "deadline_miss_fraction": misses / len(intervals) if len(intervals) else float("nan"),
-            "period_p50_s": float(np.median(intervals)) if len(intervals) else float("nan"),
-            "period_max_s": float(intervals.max()) if len(intervals) else float("nan"),
-            "latency_p50_s": float(np.percentile(lat, 50)) if len(lat) else float("nan"),
-            "latency_p99_s": float(np.percentile(lat, 99)) if len(lat) else float("nan"),
-            "answered_fraction": answered,
-            "late_periods": [(int(ks[i + 1]), float(intervals[i])) for i in np.flatnonzero(late)[:200]]}
+    return {"seconds": seconds, "hog": hog, "realtime_priority": priority, **stamps.timing()}
+
+
+def realtime_centring(run_dir: Path, hog: bool = False, progress=None, priority: int = 0,
+                      rpm: float = 30.0, eccentricity_m: tuple[float, float] = (3e-4, -2e-4)) -> dict:
+    """A whole centring (plant, controllers, estimator, centring) with the plant on its 1 kHz wall timer.
+
+    The timing figures of :func:`realtime` over the run from its first half second to the final status, and the
+    centring's own result (``centring``: state, cycles, final true eccentricity, simulated and wall seconds).
+    """
+    from micropos_bringup.jobs.centring import CentringRequest, run_centring
+
+    stamps = _StepStamps()
+    hog_proc = None
+
+    def attach(job: GraphJob) -> None:
+        nonlocal hog_proc
+        stamps.attach(job)
+        if hog:
+            hog_proc = _hog()
+
+    req = CentringRequest(eccentricity_m=eccentricity_m, rpm=rpm, extra=_realtime_overrides(priority))
+    try:
+        summary = run_centring(req, run_dir, None, progress, on_job=attach)
+    finally:
+        if hog_proc is not None:
+            hog_proc.kill()
+            hog_proc.wait()
+    keep = ("centred", "cycles", "true_final_eccentricity_m", "sim_time_s", "real_time_factor", "pauses",
+            "max_estimator_lag_steps")
+    return {"run": "centring", "rpm": rpm, "hog": hog, "realtime_priority": priority, **stamps.timing(),
+            "centring": {k: summary.get(k) for k in keep}}

@@ -115,12 +115,15 @@ def centring_overrides(req: CentringRequest) -> dict[str, dict]:
 
 
 def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = None, progress=None, *,
-                 external: tuple[str, ...] = ()) -> dict:
-    """Centre the part through the graph; ``external`` names nodes of :data:`CENTRING_NODES` run elsewhere."""
+                 external: tuple[str, ...] = (), on_job=None) -> dict:
+    """Centre the part through the graph; ``external`` names nodes of :data:`CENTRING_NODES` run elsewhere;
+    ``on_job(job)`` is called once the graph is up, before the run starts (a benchmark's own subscriptions)."""
+    from diagnostic_msgs.msg import DiagnosticArray
     from std_srvs.srv import Trigger
 
     from micropos_common import qos, topics
     from micropos_common.progress import ProgressReporter
+    from micropos_control.compute_stats import COMPUTE_STATUS
     from micropos_msgs.msg import CentringStatus, PickupEstimate, PickupSample, PlantTruth
 
     overrides = centring_overrides(req)
@@ -131,6 +134,14 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
     nodes = CENTRING_NODES
     s = _Streams()
     seen_cycles: set[tuple[int, int]] = set()
+
+    compute: dict[str, dict[str, str]] = {}
+    compute_names = {f"deadbeat_{a}: {COMPUTE_STATUS}": a for a in topics.AXES}
+
+    def on_diagnostics(arr) -> None:
+        for st in arr.status:
+            if st.name in compute_names:
+                compute[compute_names[st.name]] = {kv.key: kv.value for kv in st.values}
 
     def on_status(msg) -> None:
         s.status.append(msg)
@@ -153,12 +164,15 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
             return take
 
         node.create_subscription(CentringStatus, topics.CENTRING_STATUS, on_status, qos.STATUS_QOS)
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS_QOS)
         node.create_subscription(PlantTruth, topics.PLANT_TRUTH, collected(s.on_truth), qos.STREAM_QOS)
         node.create_subscription(PickupSample, topics.PICKUP_RAW, collected(s.on_raw), qos.STREAM_QOS)
         node.create_subscription(PickupEstimate, topics.PICKUP_ESTIMATE, collected(s.on_est), qos.STREAM_QOS)
         client = node.create_client(Trigger, topics.CENTRE_SERVICE)
         if not job.spin_until(client.service_is_ready, 20.0):
             raise JobError("the centring node's start service did not appear")
+        if on_job is not None:
+            on_job(job)
         job.start_plant(0)
         run_t0 = time.monotonic()
         future = client.call_async(Trigger.Request())
@@ -176,10 +190,29 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
         final = next(m for m in s.status if m.state in (STATE_CENTRED, STATE_FAILED))
         final_step = round((final.header.stamp.sec + 1e-9 * final.header.stamp.nanosec) / period)
         job.spin_until(lambda: s.caught_up(final_step + 5), 30.0)
+        # each controller reports its compute times once a second (wall): wait for a report of the whole run
+        job.spin_until(lambda: all(int(compute.get(a, {}).get("steps", "0")) >= final_step for a in topics.AXES
+                                   if f"deadbeat_{a}" not in external), 5.0)
     summary = summarise(req, s, Path(run_dir), bag_dir)
+    summary.update(law_compute_of_both(compute))
+    summary["final_step"] = final_step          # the plant's step of the final status
     # simulated time of the run (start to final status) over the wall time it took
     summary["real_time_factor"] = final_step * period / run_wall_s if run_wall_s > 0 else math.nan
     return summary
+
+
+def law_compute_of_both(compute: dict[str, dict[str, str]]) -> dict:
+    """The controllers' compute figures over the centring: ``law_compute_*`` of the worse axis (each the larger of
+    the two), and ``law_compute_by_axis`` ``{axis: figures}`` (:func:`~micropos_bringup.jobs.step.compute_figures`)."""
+    from micropos_bringup.jobs.step import compute_figures
+
+    by_axis = {a: compute_figures(compute.get(a)) for a in ("x", "y")}
+    out: dict = {}
+    for key in by_axis["x"]:
+        values = [f[key] for f in by_axis.values() if f[key] is not None]
+        out[key] = max(values) if values else None
+    out["law_compute_by_axis"] = by_axis
+    return out
 
 
 def summarise(req: CentringRequest, s: _Streams, run_dir: Path, bag_dir: Path | None) -> dict:

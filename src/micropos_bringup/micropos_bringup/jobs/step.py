@@ -60,7 +60,7 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
 
     from micropos_common import qos, topics
     from micropos_common.progress import ProgressReporter
-    from micropos_control.deadbeat_node import COMPUTE_STATUS
+    from micropos_control.compute_stats import COMPUTE_STATUS
     from micropos_msgs.msg import AxisReference, ControllerState, PlantTruth
     from micropos_plant.params import load_params
 
