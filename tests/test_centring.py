@@ -360,6 +360,18 @@ def test_table_moving_during_the_measurement_discards_it_but_breakaway_pulses_ar
     assert rig.cc.discarded_total == 0 and "4 breakaway pulse(s)" in rig.done.message   # 2 on each axis
 
 
+def test_a_revolution_within_the_tolerance_with_breakaway_pulses_is_measured_again_before_the_verdict():
+    # 50 nm off: the first revolution is within the tolerance, but a controller pulsed during it
+    rig = Rig((5e-8, 0.0), max_cycles=3).run(hook=hook_at({100}, mode=MODE_BREAKAWAY))
+    assert rig.done.success and not rig.setpoints, rig.done.message
+    assert any("moved during the revolution: measuring again" in m for m in rig.messages())
+    assert [r.cycle for r in rig.cc.history] == [1, 2] and "pulse" not in rig.done.message
+    # at the cycle limit the verdict stands, and says the table moved
+    rig = Rig((5e-8, 0.0), max_cycles=1).run(hook=hook_at({100}, mode=MODE_BREAKAWAY))
+    assert rig.done.success and "(the table moved during the revolution)" in rig.done.message
+    assert len(rig.cc.history) == 1
+
+
 def test_hold_far_from_the_reference_is_not_settled():
     # the deadbeat law reports HOLD while it waits for a sliding table to stop: 2 um off is not settled
     def hook(rig):

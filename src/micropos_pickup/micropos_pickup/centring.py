@@ -58,7 +58,9 @@ the table stands (the set-points use the measured position anyway) and says so. 
 ``max(settle_samples, MAX_STATE_GAP_STEPS)`` steps between two states of an axis (a restarted controller, lost
 states) restarts its count. A controller fault -> FAILED; a move during a measurement (MODE_APPROACH, or a new
 reference) -> the revolution is discarded and the table waited for again; breakaway pulses (MODE_BREAKAWAY: sub-
-micrometre corrections) are tolerated, counted and reported, the mean position over the revolution is used. No
+micrometre corrections) are tolerated, counted and reported, the mean position over the revolution is used for
+the next move; but a revolution within the tolerance during which the table moved is measured again before the
+verdict (below the cycle limit), since its figure is a mean over the move, not where the table now stands. No
 estimate for ``pause_after_s`` while controller states keep coming -> PAUSED until estimates come back.
 """
 
@@ -654,7 +656,15 @@ class CentringController:
             return self._finish(False, f"{found}: residual above {_um(self.not_round_rms_m)}, the part is not round "
                                        f"enough to centre on; the table is not moved")
         if kind == "fine" and e <= self.tolerance_m:
-            return self._finish(True, f"{found}: centred (tolerance {_um(self.tolerance_m)})")
+            if self._pulses and self._cycle < self.max_cycles:
+                # the table moved during this revolution: its figure is a mean over the move, not where the table
+                # stands now; the verdict is measured again on a still table (no set-point: nothing to correct)
+                self._cycle += 1
+                self._enter_settling()
+                return [self._status(STATE_MOVING, f"{found}: within the tolerance {_um(self.tolerance_m)}, but "
+                                                   "the table moved during the revolution: measuring again")]
+            moved = " (the table moved during the revolution)" if self._pulses else ""
+            return self._finish(True, f"{found}: centred (tolerance {_um(self.tolerance_m)}){moved}")
         if self._cycle >= self.max_cycles:
             return self._finish(False, f"{found}: cycle limit {self.max_cycles} reached outside the tolerance "
                                        f"{_um(self.tolerance_m)}; {self._best()}")
