@@ -20,6 +20,7 @@ def test_step_through_the_graph_meets_the_goals_and_equals_the_pure_simulation(t
 
     def keep(req, params, truth, states):
         captured["truth"] = truth
+        captured["states"] = states
         return original(req, params, truth, states)
 
     step_job.summarise = keep
@@ -44,7 +45,11 @@ def test_step_through_the_graph_meets_the_goals_and_equals_the_pure_simulation(t
     graph_x = np.array([t.x_position for t in truth])
     n = min(len(graph_x), len(sim.positions))
     assert n > 1000
-    assert np.max(np.abs(graph_x[:n] - sim.positions[:n])) <= 1e-9
+    # (seen once in ~20 runs: the graph one step late from step 0; the first states say whether the controller had
+    # its set-point at step 0 or what else it did)
+    first = {a: [(st.step, st.mode, st.message, st.voltage_applied) for st in captured["states"][a][:3]]
+             for a in ("x", "y")}
+    assert np.max(np.abs(graph_x[:n] - sim.positions[:n])) <= 1e-9, (first, graph_x[:4], sim.positions[:4])
     assert math.isclose(summary["settle_time_s"], sim.metrics["settle_time_s"], abs_tol=1e-9)
 
 
