@@ -140,9 +140,11 @@ def test_an_absent_controller_is_waited_for_once_then_held_at_zero(ros, launch_n
 
 
 def test_a_stalled_plant_process_does_not_blame_the_controllers(ros, launch_node):
-    # The plant is SIGSTOPped for longer than its command timeout, and y's command for that step comes only just
+    # The plant is SIGSTOPped for longer than its command timeout, and both commands for that step come only just
     # after it runs again: the time the plant itself could not run does not count against the controllers, so
     # no "command missing" and no 0 V step. (Counted, the timeout check that runs first after SIGCONT fires.)
+    # Both are held back: a command sent the instant the plant stops may wait for a reliability heartbeat to be
+    # sent again, longer than the timeout (seen once under two CPU hogs: x "missing" at step 100).
     import os
     import signal
     import threading
@@ -155,21 +157,23 @@ def test_a_stalled_plant_process_does_not_blame_the_controllers(ros, launch_node
     driver = LockStepDriver(ros)
     stopped = threading.Event()
 
-    def hold_back_y_at_100(i, k):
-        if i == 1 and k == 100 and not stopped.is_set():
+    def hold_back_both_at_100(i, k):
+        if k != 100:
+            return False
+        if not stopped.is_set():
             os.kill(plant.proc.pid, signal.SIGSTOP)
             stopped.set()
-            return True     # answered by the thread below, after SIGCONT
-        return False
+        return True     # both answered by the thread below, after SIGCONT
 
     def resume():
         stopped.wait(60.0)
         time.sleep(3.0)   # the length of the stall: the test's input
         os.kill(plant.proc.pid, signal.SIGCONT)
         time.sleep(0.02)
-        driver.cmd_pubs[1].publish(driver.AxisCommand(step=100, voltage=scripted_voltage(1, 100)))
+        for i in (0, 1):
+            driver.cmd_pubs[i].publish(driver.AxisCommand(step=100, voltage=scripted_voltage(i, 100)))
 
-    driver.skip = hold_back_y_at_100
+    driver.skip = hold_back_both_at_100
     thread = threading.Thread(target=resume, daemon=True)
     thread.start()
     truth = driver.run(300)
@@ -178,6 +182,7 @@ def test_a_stalled_plant_process_does_not_blame_the_controllers(ros, launch_node
     assert not any("command missing" in k for k in driver.statuses()), driver.statuses()
     by_step = {m.step: m for m in truth}
     assert all(by_step[k + 1].y_voltage == scripted_voltage(1, k) for k in range(95, 110))
+    assert all(by_step[k + 1].x_voltage == scripted_voltage(0, k) for k in range(95, 110))
     assert plant.stop() == 0
 
 
