@@ -212,3 +212,41 @@ def test_a_job_interrupted_at_any_moment_leaves_no_process_behind(tmp_path, sig,
     if (tmp_path / "run" / "logs").exists():
         _assert_clean_logs(tmp_path / "run" / "logs")
 
+
+
+_STUCK_IN_SHUTDOWN = """
+import signal, time
+from micropos_common.lifeline import release_stop_signals, watch
+stopping = []
+signal.signal(signal.SIGTERM, lambda *_: stopping.append(1))
+release_stop_signals()          # spawn() started it with the stop signals held, as a node until its handlers are in
+watch()
+print("watching", flush=True)
+while not stopping:
+    time.sleep(0.01)
+# the clean stop hangs in a C call that holds the GIL (as a shutdown stuck in rcl could): the builtin sum runs its
+# loop in C without ever letting another thread in, for longer than any test waits
+sum(range(10 ** 13))
+"""
+
+
+def test_a_node_whose_stop_hangs_with_the_gil_held_still_dies_with_its_job():
+    from micropos_common.lifeline import Lifeline, spawn
+
+    lifeline = Lifeline()
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(sys.path)}
+    proc = spawn([sys.executable, "-c", _STUCK_IN_SHUTDOWN], lifeline=lifeline, env=env, stdout=subprocess.PIPE,
+                 stderr=subprocess.PIPE, text=True)
+    try:
+        assert proc.stdout.readline().strip() == "watching", proc.stderr.read()
+        t0 = time.monotonic()
+        lifeline.cut()                          # the job is gone
+        code = proc.wait(timeout=20.0)
+        elapsed = time.monotonic() - t0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+    # the Python fallback (os._exit after 1.5 s) cannot run; the interval timer's SIGALRM ends it at about 3 s
+    assert code == -signal.SIGALRM, (code, proc.stderr.read())
+    assert elapsed < 6.0, elapsed

@@ -11,8 +11,10 @@ Pure core (os, signal, subprocess, threading; no rclpy), used on both sides:
 * :class:`Lifeline` is a pipe whose write end only the starter holds; every node it starts gets the read end
   (``MICROPOS_LIFELINE_FD`` names it). The kernel closes the write end when the starter's process ends, however
   it ends, SIGKILL included, and the node's :func:`watch` thread then reads end-of-file: the node sends itself
-  SIGTERM (a clean stop), and if it is still alive ``grace_s`` later it exits at once. So no node outlives its
-  job by more than about ``grace_s`` (1.5 s by default).
+  SIGTERM (a clean stop), and if it is still alive ``grace_s`` later it exits at once; an interval timer armed at
+  the same moment ends it by SIGALRM (default action, no Python needed) at ``2 grace_s`` should its interpreter be
+  stuck with the GIL held. So no node outlives its job by more than about ``grace_s`` (1.5 s by default), and
+  never by more than ``2 grace_s``.
 
 A node started by hand (no ``MICROPOS_LIFELINE_FD``) has no lifeline and lives until it is stopped.
 """
@@ -150,6 +152,9 @@ def watch(on_lost: Callable[[], None] | None = None, grace_s: float = 1.5,
                 continue
             except OSError:
                 break
+        # the backstop needs no interpreter: if the main thread holds the GIL in a call that never returns (a
+        # shutdown stuck in C), this thread cannot reach os._exit; SIGALRM's default action ends the process
+        signal.setitimer(signal.ITIMER_REAL, 2.0 * grace_s)
         stop()
         time.sleep(grace_s)
         print(f"lifeline: the process that started this node is gone and the node did not stop within "
