@@ -36,7 +36,8 @@ class LockStepDriver:
         for i, a in enumerate(topics.AXES):
             self.node.create_subscription(AxisFeedback, topics.feedback_topic(a),
                                           lambda m, i=i: self.on_feedback(i, m), qos.STREAM_QOS)
-        self.node.create_subscription(PlantTruth, topics.PLANT_TRUTH, self.truth.append, qos.STREAM_QOS)
+        self.truth_sub = self.node.create_subscription(PlantTruth, topics.PLANT_TRUTH, self.truth.append,
+                                                       qos.STREAM_QOS)
         from diagnostic_msgs.msg import DiagnosticArray
 
         self.node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, self.diagnostics.append,
@@ -58,6 +59,9 @@ class LockStepDriver:
     def run(self, steps: int, timeout_s: float = 60.0) -> list:
         assert self.ros.spin_until(self.start_client.service_is_ready, 20.0)
         assert self.ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in self.cmd_pubs), 20.0)
+        # the truth of step 0 goes out with the start: this reader must have matched the plant's writer (seen: a
+        # freshly started plant's step 0 lost under load, the table then one row short)
+        assert self.ros.spin_until(lambda: self.truth_sub.get_publisher_count() > 0, 20.0), "no truth publisher"
         before = len(self.truth)
         future = self.start_client.call_async(self.StartRun.Request(steps=steps))
         # The run may start without the answer reaching us: rmw_fastrtps gives a response up ("failed to send
