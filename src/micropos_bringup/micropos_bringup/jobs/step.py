@@ -93,7 +93,7 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
             truth.append(msg)
             reporter.taken(msg.step)
 
-        node.create_subscription(PlantTruth, topics.PLANT_TRUTH, on_truth, qos.STREAM_QOS)
+        truth_sub = node.create_subscription(PlantTruth, topics.PLANT_TRUTH, on_truth, qos.STREAM_QOS)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS_QOS)
         for a in topics.AXES:
             node.create_subscription(ControllerState, topics.controller_state_topic(a), states[a].append,
@@ -101,7 +101,8 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
         refs = {a: node.create_publisher(AxisReference, topics.reference_topic(a), qos.LATCHED_QOS)
                 for a in topics.AXES}
         job.wait_subscribed(list(refs.values()))
-        if not job.spin_until(lambda: node.count_publishers(topics.PLANT_TRUTH) > 0, 20.0):
+        # matched at the DDS level (not only seen on the graph): step 0's truth goes out with the start
+        if not job.spin_until(lambda: truth_sub.get_publisher_count() > 0, 20.0):
             raise JobError("no /plant/truth publisher")
         targets = {req.axis: req.to_m, other: MID_TRAVEL_M}
         for a, pub in refs.items():
