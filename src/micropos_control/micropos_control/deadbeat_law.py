@@ -194,6 +194,10 @@ class DeadbeatLaw(AxisController):
         self._pulses = 0
         self._approach_steps = 0
         self._approach_from: float | None = None
+        self._forget_reversals()
+
+    def _forget_reversals(self) -> None:
+        """A new approach: no reversal braked yet, and this step is not one."""
         self._reversals = 0
         self._braking_back = False
 
@@ -202,8 +206,7 @@ class DeadbeatLaw(AxisController):
         self._pulses = 0
         self._phase = _APPROACH
         self._approach_steps = 0
-        self._reversals = 0
-        self._braking_back = False
+        self._forget_reversals()
         self.approach.reset()
         self._queue = []
         self._samples.clear()
@@ -386,8 +389,7 @@ class DeadbeatLaw(AxisController):
 
     def _enter_settle(self, why: str | None) -> LawCommand:
         self._phase = _SETTLE
-        self._reversals = 0
-        self._braking_back = False
+        self._forget_reversals()
         self._samples.clear()
         self._settle_wait = 0
         self.approach.reset()

@@ -188,7 +188,8 @@ def realtime_centring(run_dir: Path, hog: bool = False, progress=None, priority:
     """A whole centring (plant, controllers, estimator, centring) with the plant on its 1 kHz wall timer.
 
     The timing figures of :func:`realtime` over the run from its first half second to the final status, and the
-    centring's own result (``centring``: state, cycles, final true eccentricity, simulated and wall seconds).
+    centring's own result (``centring``: centred, cycles, true final eccentricity, simulated seconds, real-time
+    factor, pauses, largest estimator lag).
     """
     from micropos_bringup.jobs.centring import CentringRequest, run_centring
 
