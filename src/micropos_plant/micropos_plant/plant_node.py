@@ -4,6 +4,9 @@ Publishes ``/clock``, ``/table/{x,y}/feedback``, ``/pickup/raw`` and ``/plant/tr
 to ``/table/{x,y}/command``; services ``/plant/start`` (micropos_msgs/StartRun) and
 ``/plant/set_part_pose`` (micropos_msgs/SetPartPose); faults and rejected inputs on ``/diagnostics``.
 
+A run's first step goes out once every reader the graph shows on the plant's streams has matched the plant's
+writers (at most ``READERS_WAIT_S``, then with a warning on /diagnostics): a reader matched late would miss it.
+
 Lock-step protocol (``mode: lock-step``, the default): after ``/plant/start`` the plant publishes everything
 for step k (/clock t_k first, on every ``clock_period_steps``-th step and on the first: the nodes' clocks need
 no finer grain, as every message carries its step and stamp), waits until both axes' commands carrying step
@@ -56,6 +59,10 @@ from micropos_plant.machine import Machine
 from micropos_plant.params import ParameterError, load_params
 
 STALL_S = 0.5
+READERS_WAIT_S = 2.0
+"""A run's first step waits at most this long (wall time) until every reader the graph shows on the plant's
+streams has matched the plant's writer: DDS matching can lag the graph under load, and a reader matched late
+misses step 0 (seen: a test's /plant/truth one row short)."""
 """A gap this long between two runs of the 50 ms command-timeout check means the plant's own process was stalled."""
 POSE_PARAMS = ("part_offset_x_m", "part_offset_y_m", "part_orientation_rad")
 
@@ -123,6 +130,7 @@ class PlantNode(Node):
                               for a in topics.AXES]
         self.raw_pub = self.create_publisher(PickupSample, topics.PICKUP_RAW, qos.STREAM_QOS)
         self.truth_pub = self.create_publisher(PlantTruth, topics.PLANT_TRUTH, qos.STREAM_QOS)
+        self.stream_pubs = (self.clock_pub, *self.feedback_pubs, self.raw_pub, self.truth_pub)
         self.command_subs = [
             self.create_subscription(AxisCommand, topics.command_topic(a),
                                      lambda msg, i=i: self.on_command(i, msg), qos.STREAM_QOS)
@@ -137,6 +145,9 @@ class PlantNode(Node):
         self.pose_srv = self.create_service(SetPartPose, topics.SET_PART_POSE_SERVICE, self.on_set_part_pose)
 
         self.running = False
+        self.starting = False        # a run accepted, its first step waiting for the readers to match
+        self.start_wait_since = 0.0
+        self.start_timer = None
         self.clock_published = False
         self.end_step: int | None = None
         self.pending: list[float | None] = [None, None]
@@ -206,10 +217,39 @@ class PlantNode(Node):
             self.held_since = None
             for consumer in self.pace_consumers:
                 self.pacers.setdefault(consumer, self.machine.k)   # waited for before it has said anything
+        self.starting = True
+        self.start_wait_since = time.monotonic()
+        self._begin_when_matched()
+        return response
+
+    def _unmatched_readers(self) -> list[str]:
+        """The streams whose writer has matched fewer readers than the graph shows on its topic ("topic m of n")."""
+        out = []
+        for pub in self.stream_pubs:
+            shown, matched = self.count_subscribers(pub.topic_name), pub.get_subscription_count()
+            if matched < shown:
+                out.append(f"{pub.topic_name} {matched} of {shown}")
+        return out
+
+    def _begin_when_matched(self) -> None:
+        """Start the accepted run once every reader the graph shows has matched (at most READERS_WAIT_S)."""
+        unmatched = self._unmatched_readers()
+        if unmatched and time.monotonic() - self.start_wait_since < READERS_WAIT_S:
+            if self.start_timer is None:
+                self.start_timer = self.create_timer(0.002, self._begin_when_matched, clock=self.wall)
+            return
+        if self.start_timer is not None:
+            self.destroy_timer(self.start_timer)
+            self.start_timer = None
+        if unmatched:
+            self.diag.reject("readers not matched", f"run from step {self.machine.k} started after "
+                                                    f"{READERS_WAIT_S} s with {', '.join(unmatched)} readers "
+                                                    "matched: they may miss its first messages")
+        self.starting = False
+        if self.mode == "lock-step":
             self._publish_or_hold()
         else:
             self.rt_timer = self.create_timer(self.period_ns * 1e-9, self.on_tick, clock=self.wall)
-        return response
 
     # -- lock-step -----------------------------------------------------------------------------
     def on_command(self, i: int, msg: AxisCommand) -> None:
@@ -223,6 +263,9 @@ class PlantNode(Node):
             return
         if not self.running:
             self.diag.reject("command without a run", f"axis {axis} step {msg.step}: no run is going; dropped")
+            return
+        if self.starting:
+            self.diag.reject("command dropped", f"axis {axis} step {msg.step}: the run's first step has not gone out")
             return
         if self.absent[i]:
             self.absent[i] = False
@@ -253,6 +296,8 @@ class PlantNode(Node):
             if self.held_since is not None:
                 self.held_since += gap
             return
+        if self.starting:
+            return   # the run's first step has not gone out: nothing to wait for yet
         if self.running and self.held_since is not None:
             if now - self.held_since >= self.command_timeout_s:
                 late = sorted(c for c, k in self.pacers.items() if self.machine.k - k > self.pace_window_steps)
