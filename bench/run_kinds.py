@@ -10,9 +10,10 @@ Kinds (``--kinds``, comma-separated, default all):
   micropos_plant/config/machine.yaml): 12 re-orientations, each re-centred and measured for one 10 s revolution.
 
 For the centrings the independent value is the true final eccentricity from /plant/truth (goal: at most the
-0.1 um tolerance). For the separation, the separated part form and spindle error (``separation_profiles.csv``)
-are compared here with the truth computed directly from the run's harmonics (``sum a cos(n theta - p)`` over the
-separable orders: not 0, 1, a multiple of N or the Nyquist order), not with the job's own truth.
+run's tolerance, 0.1 um, with the potentiometer 0.3 um: bench/hold_accuracy.py). For the separation, the
+separated part form and spindle error (``separation_profiles.csv``) are compared here with the truth computed
+directly from the run's harmonics (``sum a cos(n theta - p)`` over the separable orders: not 0, 1, a multiple of
+N or the Nyquist order), not with the job's own truth.
 
     scripts/with-env.sh python bench/run_kinds.py [--kinds baseline,rotating-table,pot,separation]
                                                   [--orientations 12] [--rpm 6] [--json]

@@ -124,11 +124,14 @@ def test_potentiometer_centring(tmp_path, monkeypatch):
 
     req = CentringRequest(sensor="potentiometer", rpm=10.0)
     summary, s, feedback = run_kind(tmp_path, monkeypatch, req, watch_feedback=True)
+    # to the potentiometer's tolerance, 0.3 um: its controllers hold each axis only to about 0.2 um (a 0.1 um
+    # tolerance failed one run in three at the cycle limit, the correction inside the law's hold band)
+    assert req.tolerance_m == pytest.approx(3e-7)
     assert summary["centred"], summary["message"]
     # within the job's cycle limit (5), not the LVDT's 3: the potentiometer's 1.27 um ADC steps and the breakaway
-    # pulses it lets through during a measured revolution cost a cycle now and then (seen: 4; README, known limits)
+    # pulses it lets through during a measured revolution cost a cycle now and then (README, known limits)
     assert summary["cycles"] <= 5
-    assert summary["true_final_eccentricity_m"] <= TOLERANCE_M
+    assert summary["true_final_eccentricity_m"] <= req.tolerance_m
     check_agreement(s, summary, 6000)
     # the axes were read by the potentiometer: its sensor code and the ADC's grid lo + q * code
     pot = load_params().sensors.potentiometer

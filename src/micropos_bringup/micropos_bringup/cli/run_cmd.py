@@ -51,7 +51,9 @@ def add_parser(sub) -> None:
     c.add_argument("--machine", choices=("rotating-stylus", "rotating-table"), default="rotating-stylus")
     c.add_argument("--sensor", choices=("lvdt", "pot", "potentiometer"), default="lvdt")
     c.add_argument("--rpm", type=float, default=10.0, help="spindle speed (rpm)")
-    c.add_argument("--tolerance-um", type=float, default=0.1)
+    c.add_argument("--tolerance-um", type=float, default=None,
+                   help="centred below this measured eccentricity (um; default 0.1 with the LVDT, 0.3 with the "
+                        "potentiometer, which holds the table only to about 0.2 um)")
     c.add_argument("--max-cycles", type=int, default=5)
     c.add_argument("--bag", default=None, help="record the run into this bag directory")
     c.add_argument("--out", default=None, help="run folder for logs and plots (default runs/centring-<time>)")
@@ -178,9 +180,7 @@ def centring_request(args):
     from micropos_bringup.jobs.centring import CentringRequest, check_request
 
     sensor = "potentiometer" if args.sensor in ("pot", "potentiometer") else "lvdt"
-    tol = args.tolerance_um * 1e-6
-    if not math.isfinite(tol) or not 1e-9 <= tol <= 1e-3:
-        raise ValueError(f"--tolerance-um {args.tolerance_um} must be in [0.001, 1000]")
+    tol = None if args.tolerance_um is None else args.tolerance_um * 1e-6
     if not 1 <= args.max_cycles <= 100:
         raise ValueError(f"--max-cycles {args.max_cycles} must be in [1, 100]")
     req = CentringRequest(eccentricity_m=parse_pair_um(args.eccentricity_um), seed=args.seed,

@@ -24,6 +24,14 @@ STATE_CENTRED, STATE_FAILED, STATE_PAUSED = 3, 4, 5   # micropos_msgs/CentringSt
 SETTLED_STEPS = 500  # the table counts as at rest for the estimator figure after 0.5 s with both slides stuck
 
 
+#: the default centring tolerance per table sensor (m). The default law holds each axis within its hold band of
+#: where it believes the table is: 50 nm with the LVDT; with the potentiometer 0.16 um, 3 sigma of a mean of 144
+#: readings, so the table rests up to 0.2 um per axis off its set-point (bench/hold_accuracy.py: vector error p90
+#: 174 nm, max 202 nm, within 0.1 um in 48 % of 60 fine moves). Below that a potentiometer centring ends centred
+#: only by luck: the correction it asks for lies inside the band, and the law holds still.
+DEFAULT_TOLERANCE_M = {"lvdt": 1e-7, "potentiometer": 3e-7}
+
+
 @dataclass(frozen=True)
 class CentringRequest:
     eccentricity_m: tuple[float, float] = (3e-4, -2e-4)
@@ -31,10 +39,14 @@ class CentringRequest:
     machine_kind: str = "rotating-stylus"
     sensor: str = "lvdt"
     rpm: float = 6.0
-    tolerance_m: float = 1e-7
+    tolerance_m: float | None = None   # None: DEFAULT_TOLERANCE_M of the sensor
     max_cycles: int = 5
     timeout_sim_s: float = 300.0
     extra: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.tolerance_m is None and self.sensor in DEFAULT_TOLERANCE_M:
+            object.__setattr__(self, "tolerance_m", DEFAULT_TOLERANCE_M[self.sensor])
 
 
 def check_request(req: CentringRequest) -> None:
@@ -44,6 +56,12 @@ def check_request(req: CentringRequest) -> None:
                              "(the table can move 2.5 mm either way from mid-travel)")
     if req.machine_kind not in ("rotating-stylus", "rotating-table"):
         raise ValueError(f"--machine must be rotating-stylus or rotating-table, got {req.machine_kind!r}")
+    if req.sensor not in DEFAULT_TOLERANCE_M:
+        raise ValueError(f"--sensor must be lvdt or potentiometer, got {req.sensor!r}")
+    tol = req.tolerance_m
+    if not (isinstance(tol, float | int) and math.isfinite(tol) and 1e-9 <= tol <= 1e-3):
+        shown = f"{tol * 1e6:g}" if isinstance(tol, float | int) else repr(tol)
+        raise ValueError(f"--tolerance-um {shown} must be in [0.001, 1000]")
     if not math.isfinite(req.rpm) or not 0.1 <= req.rpm <= 60.0:
         raise ValueError(f"--rpm {req.rpm} must be in [0.1, 60]")
     if not 0 <= req.seed < 2**31:
