@@ -31,7 +31,7 @@ import yaml
 
 
 def machine_file(folder: Path, rng: np.random.Generator) -> tuple[Path, list]:
-    """A copy of the machine parameters with a random part form error; returns its path and the harmonics."""
+    """A copy of the default plant with a random part form error; returns its path and the harmonics."""
     from micropos_plant.params import default_params_path
 
     tree = yaml.safe_load(default_params_path().read_text())
@@ -54,6 +54,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
 
     from micropos_bringup.jobs.centring import CentringRequest, run_centring
+    from micropos_bringup.jobs.machine_files import MachineChoice
     from micropos_bringup.pingpong import measure_pingpong
     from micropos_common import qos
 
@@ -74,10 +75,8 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
             path, form = machine_file(folder, rng)
-            extra = {n: {"params_file": str(path)} for n in ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator",
-                                                            "centring")}
             req = CentringRequest(eccentricity_m=start, seed=seed, rpm=args.rpm, sensor=args.sensor,
-                                  max_cycles=args.max_cycles, extra=extra)
+                                  max_cycles=args.max_cycles, machine=MachineChoice(plant_file=str(path)))
             ceiling = pingpong()
             t0 = time.monotonic()
             try:

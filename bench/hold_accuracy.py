@@ -1,7 +1,7 @@
 """How close the default law holds the table to its set-point with each table sensor: the centring's floor.
 
-Pure core (no ROS): the exact plant (micropos_plant.Machine) with both axes under the default ``deadbeat`` law, the
-table started a few micrometres from a set-point at mid-travel (uniform in +-``--offset-um`` on each axis: a
+Pure core (no ROS): the default plant (micropos_plant.Machine on config/machine.yaml) with both axes under the default
+``deadbeat`` law designed from the default model (config/model.yaml, which differs from it), the table started a few micrometres from a set-point at mid-travel (uniform in +-``--offset-um`` on each axis: a
 centring's fine step), run for 3 s; the true position then is compared with the set-point. With the LVDT the
 law's hold band is 50 nm; with the potentiometer it is 0.16 um, 3 sigma of the mean of 144 readings of a
 0.62 um-sigma sensor, so the table rests up to about twice that from where the law believes it is. A centring's
@@ -24,7 +24,7 @@ import numpy as np
 from micropos_control.laws import make_controller, sensor_options
 from micropos_control.simulate import with_sensor
 from micropos_plant.machine import Machine
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model, load_params
 
 SENSORS = ("lvdt", "potentiometer")
 SETPOINT_M = 0.0025
@@ -33,14 +33,14 @@ RUN_S = 3.0
 
 def hold_errors(sensor: str, moves: int, offset_m: float, seed: int) -> np.ndarray:
     """(moves, 2) true position minus set-point (m) of x and y after RUN_S under the default law."""
-    params = with_sensor(load_params(), sensor)
+    params, model = with_sensor(load_params(), sensor), with_sensor(load_model(), sensor)
     rng = np.random.default_rng(seed)
     out = np.empty((moves, 2))
     for i in range(moves):
         start = SETPOINT_M + rng.uniform(-offset_m, offset_m, 2)
         machine = Machine(params, seed + i, initial_position_m=(float(start[0]), float(start[1])))
-        laws = [make_controller("deadbeat", params.axes[a], params.sample_period_s, 2.5, True,
-                                **sensor_options(params)) for a in ("x", "y")]
+        laws = [make_controller("deadbeat", model.axes[a], model.sample_period_s, 2.5, True,
+                                **sensor_options(model)) for a in ("x", "y")]
         for law in laws:
             law.set_reference(SETPOINT_M)
         for _ in range(int(round(RUN_S / params.sample_period_s))):

@@ -24,9 +24,9 @@ from micropos_control.deadbeat import (
 )
 from micropos_control.design_report import design_report, format_design_report, min_time_report
 from micropos_control.discretise import discretise, zoh
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 
-PARAMS = load_params()
+PARAMS = load_model()
 T = PARAMS.sample_period_s
 
 

@@ -22,9 +22,9 @@ from micropos_control.laws import LAWS, make_controller
 from micropos_control.min_time import min_time_bound
 from micropos_control.pid import PidLaw
 from micropos_control.ptos import PtosLaw
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 
-PARAMS = load_params()
+PARAMS = load_model()
 T = PARAMS.sample_period_s
 AXIS = PARAMS.axes["y"]
 MSG = Path(__file__).resolve().parent.parent / "src" / "micropos_msgs" / "msg" / "ControllerState.msg"

@@ -13,9 +13,9 @@ from scipy.optimize import brentq, linprog
 
 from micropos_control.discretise import discretise
 from micropos_control.min_time import HorizonPlanner, min_time_bound
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 
-PARAMS = load_params()
+PARAMS = load_model()
 T = PARAMS.sample_period_s
 AXIS_Y = PARAMS.axes["y"]
 MODEL_Y = discretise(AXIS_Y, T)

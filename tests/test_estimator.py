@@ -19,10 +19,10 @@ from micropos_pickup.estimator import (
     tuning,
 )
 from micropos_plant.machine import Machine
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 from micropos_plant.pickup import PickupArm
 
-PARAMS = load_params()
+PARAMS = load_model()
 T = PARAMS.sample_period_s
 ARM = PickupArm(PARAMS.pickup, T)
 SPINDLE_HZ = PARAMS.spindle.speed_rpm / 60.0

@@ -44,12 +44,12 @@ NODES = ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring")
 _F, _I, _B, _S = "double", "integer", "bool", "string"
 _DEADBEAT = {"axis": (_S, ("x", "y"), True), "law": (_S, ("deadbeat", "deadbeat_lp", "classic", "pid", "ptos"), False),
              "saturation_v": (_F, (0.1, 2.84), False), "sample_period_s": (_F, (1e-4, 0.1), True),
-             "params_file": (_S, None, True), "friction_compensation": (_B, None, False),
+             "model_file": (_S, None, True), "friction_compensation": (_B, None, False),
              "watchdog_periods": (_I, (1, 100000), False), "sensor": (_S, ("lvdt", "potentiometer"), True),
              "state_period_steps": (_I, (1, 1000), False), "realtime_priority": (_I, (0, 98), True),
              "use_sim_time": (_B, None, False)}
 PARAMETERS = {
-    "plant": {"mode": (_S, ("lock-step", "real-time"), True), "params_file": (_S, None, True),
+    "plant": {"mode": (_S, ("lock-step", "real-time"), True), "plant_file": (_S, None, True),
               "seed": (_I, (0, 2**31 - 1), True), "sensor": (_S, ("lvdt", "potentiometer"), True),
               "machine_kind": (_S, ("rotating-stylus", "rotating-table"), True),
               "command_timeout_s": (_F, (0.001, 60.0), False), "spindle_rpm": (_F, (0.1, 60.0), True),
@@ -60,13 +60,13 @@ PARAMETERS = {
               "part_orientation_rad": (_F, (-2 * math.pi, 2 * math.pi), False), "use_sim_time": (_B, None, False)},
     "deadbeat_x": _DEADBEAT,
     "deadbeat_y": _DEADBEAT,
-    "pickup_estimator": {"preset": (_S, ("realistic", "paper"), False), "params_file": (_S, None, True),
+    "pickup_estimator": {"preset": (_S, ("realistic", "paper"), False), "model_file": (_S, None, True),
                          "spindle_rpm": (_F, (0.1, 60.0), True), "use_sim_time": (_B, None, False)},
     "centring": {"tolerance_m": (_F, (1e-9, 1e-3), False), "max_cycles": (_I, (1, 100), False),
                  "machine_kind": (_S, ("rotating-stylus", "rotating-table"), False),
                  "not_round_rms_m": (_F, (1e-9, 1e-2), False), "dwell_s": (_F, (0.0, 60.0), False),
                  "estimator_preset": (_S, ("realistic", "paper"), False), "spindle_rpm": (_F, (0.1, 60.0), False),
-                 "params_file": (_S, None, True), "use_sim_time": (_B, None, False)},
+                 "model_file": (_S, None, True), "use_sim_time": (_B, None, False)},
 }
 # what the fuzz may change and the end puts back (the graph's configuration for this module)
 RESTORE = {"plant": {"part_offset_x_m": 2e-5, "part_offset_y_m": -1e-5, "part_orientation_rad": 0.0,

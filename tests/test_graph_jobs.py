@@ -13,7 +13,7 @@ pytestmark = requires_ros
 def test_step_through_the_graph_meets_the_goals_and_equals_the_pure_simulation(tmp_path):
     from micropos_bringup.jobs import step as step_job
     from micropos_control.simulate import simulate_step
-    from micropos_plant.params import load_params
+    from micropos_plant.params import load_model, load_params
 
     captured = {}
     original = step_job.summarise
@@ -37,10 +37,15 @@ def test_step_through_the_graph_meets_the_goals_and_equals_the_pure_simulation(t
     assert summary["max_abs_command_v"] <= 2.5
     assert all(p.endswith(".png") for p in summary["plots"])
 
-    # the graph adds no numerical difference in lock-step mode: the pure-core simulation with the same seed
-    # follows the very same trajectory
-    params = load_params()
-    sim = simulate_step(params, "deadbeat", "x", 0.005, 0.0, 2.5, "lvdt", seed=3, max_duration_s=1.5, hold_s=10.0)
+    # the plant simulated the default plant and the controllers designed from the default model, which differ
+    assert load_params(summary["plant"]["file"]) == load_params()
+    assert load_params(summary["model"]["file"]) == load_model() != load_params()
+    assert summary["model"]["source"].endswith("model.yaml") and summary["plant"]["source"].endswith("machine.yaml")
+
+    # the graph adds no numerical difference in lock-step mode: the pure-core simulation with the same seed, the
+    # same model and the same plant follows the very same trajectory
+    sim = simulate_step(load_model(), "deadbeat", "x", 0.005, 0.0, 2.5, "lvdt", plant_params=load_params(), seed=3,
+                        max_duration_s=1.5, hold_s=10.0)
     truth = sorted(captured["truth"], key=lambda t: t.step)
     graph_x = np.array([t.x_position for t in truth])
     n = min(len(graph_x), len(sim.positions))

@@ -32,7 +32,7 @@ def test_estimates_equal_the_core_and_bad_samples_are_skipped(ros, launch_node):
     from micropos_common import qos, topics
     from micropos_msgs.msg import PickupEstimate, PickupSample
     from micropos_pickup.estimator import PickupEstimator
-    from micropos_plant.params import load_params
+    from micropos_plant.params import load_model
     from micropos_plant.pickup import PickupArm
 
     proc = launch_node("micropos_pickup", "pickup_estimator_node")
@@ -56,7 +56,7 @@ def test_estimates_equal_the_core_and_bad_samples_are_skipped(ros, launch_node):
     assert len(got) == n_unique  # the duplicate produced nothing
     assert [m.step for m in got] == list(range(n_unique))
 
-    params = load_params()
+    params = load_model()   # what the node designs from
     core = PickupEstimator(PickupArm(params.pickup, params.sample_period_s), "realistic", params)
     seen = set()
     for (k, _theta, d, over), msg in zip([s for s in samples if not (s[0] in seen or seen.add(s[0]))], got,

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from micropos_plant.axis import Axis
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 from micropos_plant.reference import ReferenceAxis
 
 T = 1e-3
@@ -21,7 +21,7 @@ T = 1e-3
 
 @pytest.fixture(scope="module")
 def y():
-    return load_params().axes["y"]
+    return load_model().axes["y"]
 
 
 def _breakaway_v(p):
@@ -37,7 +37,7 @@ def _steady_omega(p, u, direction):
 
 @pytest.mark.parametrize("axis_name", ["x", "y"])
 def test_below_breakaway_the_table_does_not_move_at_all(axis_name):
-    p = load_params().axes[axis_name]
+    p = load_model().axes[axis_name]
     vb = _breakaway_v(p)
     for u in (0.995 * vb, -0.995 * vb):
         a = Axis(p, T)
@@ -53,7 +53,7 @@ def test_below_breakaway_the_table_does_not_move_at_all(axis_name):
 
 @pytest.mark.parametrize("axis_name", ["x", "y"])
 def test_above_breakaway_it_moves_and_breaks_away_when_the_motor_force_reaches_fs(axis_name):
-    p = load_params().axes[axis_name]
+    p = load_model().axes[axis_name]
     vb = _breakaway_v(p)
     u = 1.005 * vb
     a = Axis(p, T, record_events=True)
@@ -265,7 +265,7 @@ def test_random_command_sequences_agree_with_the_reference(seed):
     """Random holds of random, near-breakaway and extreme voltages, with an external force and extra friction:
     the fast axis and the solve_ivp reference agree to well below 1 nm at every sample."""
     rng = np.random.default_rng(seed)
-    p = load_params().axes["xy"[seed % 2]]
+    p = load_model().axes["xy"[seed % 2]]
     x0 = float(rng.uniform(*p.end_stops_m))
     vb = _breakaway_v(p)
     us = []

@@ -17,7 +17,7 @@ from micropos_plant.geometry import (
     limacon_deflection,
     surface_distance,
 )
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 
 R = 0.025
 BETAS = np.arange(720) * 2 * math.pi / 720
@@ -25,7 +25,7 @@ BETAS = np.arange(720) * 2 * math.pi / 720
 
 @pytest.fixture(scope="module")
 def params():
-    return load_params()
+    return load_model()
 
 
 def _ray_root(radius_of_angle, ex, ey, beta):

@@ -14,14 +14,14 @@ import pytest
 import yaml
 from scipy.signal import cont2discrete
 
-from micropos_plant.params import DEFAULT_PARAMS_PATH, ParameterError, load_params, parse_params
+from micropos_plant.params import DEFAULT_MODEL_PATH, DEFAULT_PARAMS_PATH, ParameterError, load_model, parse_params
 
 T = 1e-3
 
 
 @pytest.fixture(scope="module")
 def params():
-    return load_params()
+    return load_model()
 
 
 @pytest.fixture(scope="module")
@@ -83,8 +83,9 @@ def test_pickup_parameters_documented_figures(params):
         == pytest.approx(0.49, abs=0.01)
 
 
-def test_every_value_in_the_file_has_a_comment():
-    lines = DEFAULT_PARAMS_PATH.read_text().splitlines()
+@pytest.mark.parametrize("path", [DEFAULT_PARAMS_PATH, DEFAULT_MODEL_PATH], ids=["plant", "model"])
+def test_every_value_in_the_file_has_a_comment(path):
+    lines = path.read_text().splitlines()
     for line in lines:
         stripped = line.strip()
         if not stripped or stripped.startswith("#"):
@@ -92,7 +93,7 @@ def test_every_value_in_the_file_has_a_comment():
         key, _, value = stripped.partition(":")
         # a leaf with a value; the y axis repeats x's motor datasheet values, all else carries its own comment
         if value.strip() and "#" not in value and not _repeats_x(lines, key):
-            pytest.fail(f"machine.yaml: {stripped!r} has no source or reason")
+            pytest.fail(f"{path.name}: {stripped!r} has no source or reason")
 
 
 def _repeats_x(lines, key):

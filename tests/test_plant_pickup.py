@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from scipy.signal import cont2discrete
 
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 from micropos_plant.pickup import PickupArm, PickupSensor
 
 T = 1e-3
@@ -17,7 +17,7 @@ T = 1e-3
 
 @pytest.fixture(scope="module")
 def pp():
-    return load_params().pickup
+    return load_model().pickup
 
 
 def _raw(pp):

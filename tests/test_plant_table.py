@@ -7,14 +7,14 @@ import math
 import numpy as np
 import pytest
 
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 from micropos_plant.reference import ReferenceTable
 from micropos_plant.table import Table
 
 
 @pytest.fixture(scope="module")
 def params():
-    return load_params()
+    return load_model()
 
 
 def move_profile():

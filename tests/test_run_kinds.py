@@ -61,9 +61,9 @@ def run_kind(tmp_path, monkeypatch, request, watch_feedback=False):
     kept = {"feedback": []}
     original = jc.summarise
 
-    def keep(req, s, run_dir, bag_dir):
+    def keep(req, s, run_dir, bag_dir, *args):
         kept["streams"] = s
-        return original(req, s, run_dir, bag_dir)
+        return original(req, s, run_dir, bag_dir, *args)
 
     class Watching(jc.GraphJob):
         def __enter__(self):
@@ -84,6 +84,7 @@ def check_plots(s, summary, per_revolution):
     from test_plots import assert_every_point_visible, data_lines
 
     from micropos_bringup.jobs import centring as jc
+    from micropos_plant.params import load_params
 
     figures = dict(jc.centring_figures(s, per_revolution))
     assert set(figures) == {"centring_eccentricity.png", "centring_pickup_signal.png", "centring_table_path.png"}
@@ -93,7 +94,9 @@ def check_plots(s, summary, per_revolution):
     (line,) = data_lines(ax)
     cycles, ecc_um = list(line.get_xdata()), np.asarray(line.get_ydata())
     assert cycles == list(range(1, summary["cycles"] + 1))
-    assert ecc_um[0] == pytest.approx(summary["initial_eccentricity_m"] * 1e6, rel=1e-3)   # /plant/truth
+    # the first at the truth (/plant/truth) as the plant's pick-up reads it: its gain is the model's 1 % off
+    gain = load_params(summary["plant"]["file"]).pickup.gain
+    assert ecc_um[0] == pytest.approx(gain * summary["initial_eccentricity_m"] * 1e6, rel=1e-3)
     assert ecc_um[-1] == pytest.approx(summary["measured_final_eccentricity_m"] * 1e6, rel=1e-9)
     first_rev = np.asarray(data_lines(figures["centring_pickup_signal.png"].axes[0])[0].get_xdata())
     assert first_rev.max() < 360.0

@@ -21,7 +21,7 @@ from micropos_bringup.jobs import separation as js
 from micropos_pickup.estimator import PickupEstimator
 from micropos_plant.geometry import MachineGeometry, Spindle
 from micropos_plant.machine import Machine
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model, load_params
 from micropos_plant.pickup import PickupArm
 
 
@@ -46,7 +46,7 @@ def request_defaults():
 
 
 def run_params(req, tmp_path):
-    return js.write_machine_yaml(req, tmp_path / "machine.yaml")
+    return js.write_machine_files_of_run(req, tmp_path).plant
 
 
 # ------------------------------------------------------------------------------------------ the request
@@ -103,7 +103,7 @@ def test_config_file_with_an_unknown_or_missing_key_is_refused(tmp_path):
 def test_run_machine_yaml_carries_the_run_harmonics_speed_and_pose(tmp_path):
     req = js.load_request(rpm=45.0, part_form_harmonics=[[4, 2e-8, 0.5]], placement_offset_m=[1e-5, 2e-5])
     params = run_params(req, tmp_path)
-    again = load_params(tmp_path / "machine.yaml")              # what every node reads
+    again = load_params(tmp_path / "plant.yaml")              # what the plant reads
     assert again == params
     assert params.spindle.speed_rpm == 45.0
     assert params.spindle.radial_error_harmonics == req.spindle_error_harmonics
@@ -111,6 +111,8 @@ def test_run_machine_yaml_carries_the_run_harmonics_speed_and_pose(tmp_path):
     assert params.part.offset_m == (1e-5, 2e-5)
     base = load_params()
     assert params.axes == base.axes and params.pickup == base.pickup   # everything else is the machine's
+    model = load_params(tmp_path / "model.yaml")              # what the other nodes read: the model, with the run's
+    assert model.axes == load_model().axes and model.spindle.speed_rpm == 45.0   # speed, not the plant's axes
 
 
 # ------------------------------------------------------------------------------------------ resampling

@@ -2,4 +2,4 @@
 pickup_estimator:
   ros__parameters:
     preset: realistic          # realistic (Q, R from the plant's noise) | paper (Qk = 0.005 I, Rk = 0.003 mm^2)
-    params_file: ""
+    model_file: ""             # the model it designs from; "" = micropos_plant/config/model.yaml

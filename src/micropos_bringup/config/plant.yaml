@@ -3,7 +3,7 @@
 plant:
   ros__parameters:
     mode: lock-step            # lock-step (the plant is the clock) | real-time (1 kHz wall timer)
-    params_file: ""            # machine parameter YAML; "" = micropos_plant/config/machine.yaml
+    plant_file: ""             # the machine it simulates; "" = micropos_plant/config/machine.yaml
     seed: 0                    # seed of every random number in the simulation
     sensor: lvdt               # lvdt | potentiometer
     machine_kind: rotating-stylus

@@ -50,7 +50,7 @@ from micropos_control.compute_stats import COMPUTE_STATUS, ComputeHistogram
 from micropos_control.interface import MeasurementError, Mode, SetpointError
 from micropos_control.laws import LAWS, make_controller
 from micropos_msgs.msg import AxisCommand, AxisFeedback, AxisReference, ControllerState
-from micropos_plant.params import ParameterError, load_params
+from micropos_plant.params import ParameterError, load_model
 
 #: the period (wall s) of the /diagnostics status ``<node>: law compute`` with the compute-time distribution
 COMPUTE_REPORT_PERIOD_S = 1.0
@@ -65,8 +65,8 @@ class DeadbeatNode(Node):
         p.float("saturation_v", 2.5, 0.1, 2.84, "DA saturation: |command| never exceeds it (V)")
         self.sample_period_s = p.float("sample_period_s", 0.001, 1e-4, 0.1, "control sample period T (s)",
                                        read_only=True)
-        params_file = p.string("params_file", "", "machine parameter YAML; empty = micropos_plant's default",
-                               read_only=True)
+        model_file = p.string("model_file", "", "the model the node designs from (machine.yaml format); "
+                              "empty = micropos_plant/config/model.yaml", read_only=True)
         p.bool("friction_compensation", True, "breakaway and Coulomb feed-forward on/off")
         self.watchdog_periods = p.int("watchdog_periods", 50, 1, 100000,
                                       "feedback older than this many periods is stale: command 0 V, fault")
@@ -78,7 +78,7 @@ class DeadbeatNode(Node):
         p.choice("sensor", "lvdt", ("lvdt", "potentiometer"), "the axis sensor the plant reads (noise model)",
                  read_only=True)
         try:
-            self.machine = load_params(params_file or None)
+            self.machine = load_model(model_file or None)
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
         self.params = p

@@ -34,7 +34,7 @@ from micropos_msgs.action import Centre
 from micropos_msgs.msg import AxisReference, CentringStatus, ControllerState, PickupEstimate
 from micropos_pickup.centring import CentringController, Done, SetPoint, Status
 from micropos_pickup.estimator import frequency_response, lag_s, tuning
-from micropos_plant.params import ParameterError, load_params
+from micropos_plant.params import ParameterError, load_model
 from micropos_plant.pickup import PickupArm
 
 CONTROLLER_PARAMS = ("tolerance_m", "max_cycles", "machine_kind", "not_round_rms_m", "dwell_s", "estimator_preset",
@@ -53,14 +53,14 @@ class CentringNode(Node):
         p.choice("estimator_preset", "realistic", ("realistic", "paper"),
                  "the pick-up estimator's preset: its lag and gain at the spindle frequency are compensated")
         p.float("spindle_rpm", 6.0, 0.1, 60.0, "spindle speed (rpm), for the estimator's lag at its fundamental")
-        params_file = p.string("params_file", "", "machine parameter YAML; empty = micropos_plant's default",
-                               read_only=True)
+        model_file = p.string("model_file", "", "the model the node designs from (machine.yaml format); "
+                              "empty = micropos_plant/config/model.yaml", read_only=True)
         self.progress_period_steps = p.int("progress_period_steps", 10, 1, 1000,
                                            "publish /plant/progress every this many estimate steps (the plant's "
                                            "pace_window_steps must be larger)", read_only=True)
         self.params = p
         try:
-            self.machine = load_params(params_file or None)
+            self.machine = load_model(model_file or None)
             self.core = self._build({})
         except (ParameterError, ValueError) as exc:
             raise StartupError(str(exc)) from exc

@@ -25,7 +25,7 @@ from micropos_common.parameters import ParameterSet
 from micropos_common.step_clock import StepClock
 from micropos_msgs.msg import PickupEstimate, PickupSample
 from micropos_pickup.estimator import SKIP_OUT_OF_ORDER, PickupEstimator
-from micropos_plant.params import ParameterError, load_params
+from micropos_plant.params import ParameterError, load_model
 from micropos_plant.pickup import PickupArm
 
 
@@ -34,12 +34,12 @@ class EstimatorNode(Node):
         super().__init__("pickup_estimator")
         p = ParameterSet(self)
         preset = p.choice("preset", "realistic", ("realistic", "paper"), "Kalman filter tuning preset")
-        params_file = p.string("params_file", "", "machine parameter YAML; empty = micropos_plant's default",
-                               read_only=True)
+        model_file = p.string("model_file", "", "the model the node designs from (machine.yaml format); "
+                              "empty = micropos_plant/config/model.yaml", read_only=True)
         rpm = p.float("spindle_rpm", 6.0, 0.1, 60.0, "spindle speed (rpm): the realistic preset's Q follows it",
                       read_only=True)
         try:
-            base = load_params(params_file or None)
+            base = load_model(model_file or None)
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
         self.params = replace(base, spindle=replace(base.spindle, speed_rpm=rpm))

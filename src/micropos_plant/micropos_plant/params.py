@@ -1,7 +1,9 @@
 """Machine parameters: load, validate and derive the model of one table axis.
 
-Pure core (no rclpy). The parameter file is ``config/machine.yaml`` of this package; every value is
-in SI units and documented there with its source.
+Pure core (no rclpy). Two files of this package share the format: ``config/machine.yaml``, the table the plant
+simulates (:func:`load_params`), and ``config/model.yaml``, what the controllers, the estimator and the centring
+believe about it (:func:`load_model`: the datasheet and the paper's values). They differ as a real table differs
+from its datasheet (docs/UNCERTAINTY.md). Every value is in SI units and documented with its source.
 
 Axis model (the paper's equations (1)-(3), states ``[gamma, omega, i]``: pinion angle (rad),
 angular velocity (rad/s), armature current (A)), with the table's mass and viscous friction
@@ -26,6 +28,7 @@ import numpy as np
 import yaml
 
 DEFAULT_PARAMS_PATH = Path(__file__).resolve().parent.parent / "config" / "machine.yaml"
+DEFAULT_MODEL_PATH = DEFAULT_PARAMS_PATH.with_name("model.yaml")
 
 
 class ParameterError(ValueError):
@@ -212,6 +215,7 @@ class PickupParams:
     range_m: float
     resolution_m: float
     noise_m: float
+    gain: float = 1.0      # electronics: measured deflection per true deflection (optional key, default 1)
 
 
 MACHINE_KINDS = ("rotating-stylus", "rotating-table")
@@ -342,6 +346,7 @@ def parse_params(tree: Any, source: str = "<dict>") -> MachineParams:
             range_m=_num(pickup, "range_m", "pickup", 0.0, 0.1, lo_open=True),
             resolution_m=_num(pickup, "resolution_m", "pickup", 0.0, 1e-3, lo_open=True),
             noise_m=_num(pickup, "noise_m", "pickup", 0.0, 1e-3),
+            gain=_num({"gain": 1.0, **pickup}, "gain", "pickup", 0.5, 2.0),
         ),
         source=source,
     )
@@ -366,13 +371,28 @@ def load_params(path: str | Path | None = None) -> MachineParams:
         raise ParameterError(f"{p}: {exc}") from exc
 
 
-def default_params_path() -> Path:
-    """The machine parameter file: the installed share/ copy when built, else the source tree's."""
-    if DEFAULT_PARAMS_PATH.exists():
-        return DEFAULT_PARAMS_PATH
+def load_model(path: str | Path | None = None) -> MachineParams:
+    """Read and validate a model file, the nodes' belief about the table (default: ``config/model.yaml``)."""
+    return load_params(path or default_model_path())
+
+
+def _config_path(source: Path) -> Path:
+    """A config file of this package: the source tree's copy, else the installed share/ one."""
+    if source.exists():
+        return source
     try:
         from ament_index_python.packages import get_package_share_directory
 
-        return Path(get_package_share_directory("micropos_plant")) / "config" / "machine.yaml"
+        return Path(get_package_share_directory("micropos_plant")) / "config" / source.name
     except Exception:  # noqa: BLE001 - fall back to the source layout's path for the message
-        return DEFAULT_PARAMS_PATH
+        return source
+
+
+def default_params_path() -> Path:
+    """The default plant: the machine the simulation runs (``config/machine.yaml``)."""
+    return _config_path(DEFAULT_PARAMS_PATH)
+
+
+def default_model_path() -> Path:
+    """The default model: what the nodes design from (``config/model.yaml``)."""
+    return _config_path(DEFAULT_MODEL_PATH)

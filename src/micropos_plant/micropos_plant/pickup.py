@@ -25,7 +25,7 @@ The stylus stays in contact while the preload can accelerate the arm with the su
 ``|d''| <= Fa0 L^2 / Ja`` (:attr:`PickupArm.lift_off_acceleration`); at a few rpm the surface's radial
 acceleration is orders of magnitude below it, and the model does not simulate lift-off.
 
-Electronics (:class:`PickupSensor`): ``y = clip(d + noise_m n, -range, +range)`` quantised to
+Electronics (:class:`PickupSensor`): ``y = clip(gain d + noise_m n, -range, +range)`` quantised to
 ``resolution_m``; ``over_range`` when the true deflection is beyond ``+-range_m``.
 """
 
@@ -126,6 +126,7 @@ class PickupSensor:
         self._res = params.resolution_m
         self._inv_res = 1.0 / params.resolution_m
         self._sigma = params.noise_m
+        self._gain = params.gain
         self._noise = GaussianBlock(rng)
 
     def measure(self, deflection: float) -> tuple[float, bool]:
@@ -134,6 +135,6 @@ class PickupSensor:
             raise ValueError(f"pick-up deflection must be a finite number (m), got {deflection!r}")
         rng = self._range
         over = deflection > rng or deflection < -rng
-        y = deflection + self._sigma * self._noise.next()
+        y = self._gain * deflection + self._sigma * self._noise.next()
         y = rng if y > rng else (-rng if y < -rng else y)
         return self._res * math.floor(y * self._inv_res + 0.5), over

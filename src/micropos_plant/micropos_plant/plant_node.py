@@ -78,8 +78,8 @@ class PlantNode(Node):
         self.mode = p.choice("mode", "lock-step", ("lock-step", "real-time"),
                              "lock-step: the plant is the clock and waits for every command; real-time: wall timer",
                              read_only=True)
-        params_file = p.string("params_file", "", "machine parameter YAML; empty = micropos_plant's default",
-                               read_only=True)
+        plant_file = p.string("plant_file", "", "the machine the plant simulates (machine.yaml format); "
+                              "empty = micropos_plant/config/machine.yaml", read_only=True)
         seed = p.int("seed", 0, 0, 2**31 - 1, "seed of every random number of the simulation", read_only=True)
         sensor = p.choice("sensor", "lvdt", ("lvdt", "potentiometer"), "axis position sensor", read_only=True)
         machine_kind = p.choice("machine_kind", "rotating-stylus", ("rotating-stylus", "rotating-table"),
@@ -109,7 +109,7 @@ class PlantNode(Node):
         oy = p.float("part_offset_y_m", 0.0, -0.003, 0.003, "part-centre offset, y (m)")
         orient = p.float("part_orientation_rad", 0.0, -2 * math.pi, 2 * math.pi, "part orientation on the table")
         try:
-            base = load_params(params_file or None)
+            base = load_params(plant_file or None)
         except ParameterError as exc:
             raise StartupError(str(exc)) from exc
         params = replace(base, sensors=replace(base.sensors, kind=sensor), machine_kind=machine_kind,

@@ -13,6 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from micropos_bringup.jobs.machine_files import add_machine_options, machine_choice
+
 
 def default_run_dir(job: str, given: str | None = None) -> Path:
     """``runs/<job>-<UTC time>`` under the current directory unless a directory is given."""
@@ -41,6 +43,7 @@ def add_parser(sub) -> None:
     s.add_argument("--sensor", choices=("lvdt", "pot", "potentiometer"), default="lvdt")
     s.add_argument("--duration-s", type=float, default=2.0, help="simulated time to run (s)")
     s.add_argument("--seed", type=int, default=0)
+    add_machine_options(s)
     s.add_argument("--bag", default=None, help="record the run into this bag directory")
     s.add_argument("--out", default=None, help="run folder for logs and plots (default runs/step-<time>)")
     s.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -55,6 +58,7 @@ def add_parser(sub) -> None:
                    help="centred below this measured eccentricity (um; default 0.1 with the LVDT, 0.3 with the "
                         "potentiometer, which holds the table only to about 0.2 um)")
     c.add_argument("--max-cycles", type=int, default=5)
+    add_machine_options(c)
     c.add_argument("--bag", default=None, help="record the run into this bag directory")
     c.add_argument("--out", default=None, help="run folder for logs and plots (default runs/centring-<time>)")
     c.add_argument("--json", action="store_true", help="print one JSON object on stdout")
@@ -76,6 +80,7 @@ def add_parser(sub) -> None:
                    help="measure /pickup/estimate (default) or /pickup/raw")
     e.add_argument("--machine", choices=("rotating-stylus", "rotating-table"), default=None)
     e.add_argument("--tolerance-um", type=float, default=None, help="re-centring tolerance (um, default 0.1)")
+    add_machine_options(e)
     e.add_argument("--config", default=None, help="the job's defaults file (default config/separation.yaml)")
     e.add_argument("--bag", default=None, help="record the run into this bag directory")
     e.add_argument("--out", default=None, help="run folder for logs, profiles and plots "
@@ -101,6 +106,13 @@ def _print_table(summary: dict, keys) -> None:
         else:
             text = str(v)
         print(f"  {k:<{width}}  {text}")
+
+
+def _print_machine(summary: dict) -> None:
+    """The plant and the model the run used (docs/UNCERTAINTY.md)."""
+    for role in ("plant", "model"):
+        if isinstance(summary.get(role), dict):
+            print(f"  {role}: {summary[role]['source']}")
 
 
 def _execute(name: str, job, run_dir: Path, write_summary: bool = True) -> dict | None:
@@ -134,13 +146,14 @@ def run_step_cmd(args) -> int:
 
     sensor = "potentiometer" if args.sensor in ("pot", "potentiometer") else "lvdt"
     try:
+        machine = machine_choice(args)
         req = StepRequest(axis=args.axis, from_m=_mm(str(args.from_mm)), to_m=_mm(str(args.to_mm)),
                           saturation_v=args.saturation_v, controller=args.controller, sensor=sensor,
-                          duration_s=args.duration_s, seed=args.seed)
+                          duration_s=args.duration_s, seed=args.seed, machine=machine)
         from micropos_bringup.jobs.step import check_request
-        from micropos_plant.params import load_params
+        from micropos_plant.params import load_model
 
-        check_request(req, load_params())
+        check_request(req, load_model(machine.model_file))
     except ValueError as exc:
         print(f"micropos run step: {exc}", file=sys.stderr)
         return 2
@@ -154,6 +167,7 @@ def run_step_cmd(args) -> int:
     else:
         print("micropos run step: done")
         _print_table(summary, (*STEP_KEYS, "wall_time_s"))
+        _print_machine(summary)
         print(f"  plots: {', '.join(summary['plots'])}")
         if bag:
             print(f"  bag: {bag}")
@@ -185,7 +199,7 @@ def centring_request(args):
         raise ValueError(f"--max-cycles {args.max_cycles} must be in [1, 100]")
     req = CentringRequest(eccentricity_m=parse_pair_um(args.eccentricity_um), seed=args.seed,
                           machine_kind=args.machine, sensor=sensor, rpm=args.rpm, tolerance_m=tol,
-                          max_cycles=args.max_cycles)
+                          max_cycles=args.max_cycles, machine=machine_choice(args))
     check_request(req)
     return req
 
@@ -232,6 +246,7 @@ def centring_and_report(req, run_dir: Path, bag: Path | None, as_json: bool, nam
     else:
         print(f"micropos {name}: {'CENTRED' if summary['centred'] else 'NOT centred'}: {summary['message']}")
         _print_table(summary, CENTRING_KEYS)
+        _print_machine(summary)
         print(f"  summary: {run_dir / 'summary.json'}")
         print(f"  plots: {', '.join(summary['plots'])}")
         if bag:
@@ -250,7 +265,8 @@ def run_separation_cmd(args) -> int:
     try:
         tol = None if args.tolerance_um is None else args.tolerance_um * 1e-6
         req = load_request(args.config, orientations=args.orientations, seed=args.seed, rpm=args.rpm,
-                           points=args.points, signal=args.signal, machine_kind=args.machine, tolerance_m=tol)
+                           points=args.points, signal=args.signal, machine_kind=args.machine, tolerance_m=tol,
+                           machine=machine_choice(args))
     except ValueError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
@@ -265,6 +281,7 @@ def run_separation_cmd(args) -> int:
     verdict = "goal met" if summary["goal_met"] else "goal NOT met"
     print(f"{name}: done, {verdict} (residuals at most max(1 nm, 5 % of the true profile's RMS))")
     _print_table(summary, SEPARATION_KEYS)
+    _print_machine(summary)
     print(f"  lost harmonics: {lost_harmonics_text(summary['lost_harmonics'])}")
     print(f"  {summary['lost_harmonics_note']}")
     print(f"  summary: {run_dir / 'summary.json'}")

@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from micropos_bringup.jobs.graph_job import GraphJob, JobError
+from micropos_bringup.jobs.machine_files import MachineChoice, MachineFiles, write_machine_files
 
 STATE_CENTRED, STATE_FAILED, STATE_PAUSED = 3, 4, 5   # micropos_msgs/CentringStatus
 SETTLED_STEPS = 500  # the table counts as at rest for the estimator figure after 0.5 s with both slides stuck
@@ -26,9 +27,10 @@ SETTLED_STEPS = 500  # the table counts as at rest for the estimator figure afte
 
 #: the default centring tolerance per table sensor (m). The default law holds each axis within its hold band of
 #: where it believes the table is: 50 nm with the LVDT; with the potentiometer 0.16 um, 3 sigma of a mean of 144
-#: readings, so the table rests up to 0.2 um per axis off its set-point (bench/hold_accuracy.py: vector error p90
-#: 174 nm, max 202 nm, within 0.1 um in 48 % of 60 fine moves). Below that a potentiometer centring ends centred
-#: only by luck: the correction it asks for lies inside the band, and the law holds still.
+#: readings, so the table rests up to 0.2 um per axis off its set-point (bench/hold_accuracy.py, the default plant
+#: under the default model: vector error p90 167 nm, max 246 nm, within 0.1 um in 37 % of 60 fine moves). Below
+#: that a potentiometer centring ends centred only by luck: the correction it asks for lies inside the band, and
+#: the law holds still.
 DEFAULT_TOLERANCE_M = {"lvdt": 1e-7, "potentiometer": 3e-7}
 
 
@@ -43,6 +45,7 @@ class CentringRequest:
     max_cycles: int = 5
     timeout_sim_s: float = 300.0
     extra: dict = field(default_factory=dict)
+    machine: MachineChoice = MachineChoice()   # the plant and the model (jobs/machine_files.py)
 
     def __post_init__(self):
         if self.tolerance_m is None and self.sensor in DEFAULT_TOLERANCE_M:
@@ -115,17 +118,20 @@ class _Streams:
 CENTRING_NODES = ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring")
 
 
-def centring_overrides(req: CentringRequest) -> dict[str, dict]:
-    """Each node's parameter overrides for ``req`` (before the lock-step rule adds ``use_sim_time``)."""
+def centring_overrides(req: CentringRequest, files: MachineFiles | None = None) -> dict[str, dict]:
+    """Each node's parameter overrides for ``req`` (before the lock-step rule adds ``use_sim_time``); with
+    ``files``, the plant's ``plant_file`` and the other nodes' ``model_file``."""
     check_request(req)
     ex, ey = req.eccentricity_m
+    plant_file = files.plant_overrides() if files is not None else {}
+    model_file = files.model_overrides() if files is not None else {}
     overrides = {
         "plant": {"part_offset_x_m": ex, "part_offset_y_m": ey, "seed": req.seed, "sensor": req.sensor,
-                  "machine_kind": req.machine_kind, "spindle_rpm": req.rpm},
-        "deadbeat_x": {"sensor": req.sensor}, "deadbeat_y": {"sensor": req.sensor},
-        "pickup_estimator": {"spindle_rpm": req.rpm},
+                  "machine_kind": req.machine_kind, "spindle_rpm": req.rpm, **plant_file},
+        "deadbeat_x": {"sensor": req.sensor, **model_file}, "deadbeat_y": {"sensor": req.sensor, **model_file},
+        "pickup_estimator": {"spindle_rpm": req.rpm, **model_file},
         "centring": {"machine_kind": req.machine_kind, "tolerance_m": req.tolerance_m,
-                     "max_cycles": req.max_cycles, "spindle_rpm": req.rpm},
+                     "max_cycles": req.max_cycles, "spindle_rpm": req.rpm, **model_file},
     }
     for name, extra in req.extra.items():
         overrides.setdefault(name, {}).update(extra)
@@ -144,11 +150,15 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
     from micropos_control.compute_stats import COMPUTE_STATUS
     from micropos_msgs.msg import CentringStatus, PickupEstimate, PickupSample, PlantTruth
 
-    overrides = centring_overrides(req)
     unknown = [n for n in external if n not in CENTRING_NODES]
     if unknown:
         raise ValueError(f"external node(s) {', '.join(map(repr, unknown))} are not in the centring graph; "
                          f"it has {', '.join(CENTRING_NODES)}")
+    files = write_machine_files(req.machine, Path(run_dir))
+    overrides = centring_overrides(req, files)
+    for name in external:
+        # a node on another host reads its own files: this host's paths mean nothing there
+        overrides[name].pop("plant_file" if name == "plant" else "model_file", None)
     nodes = CENTRING_NODES
     s = _Streams()
     seen_cycles: set[tuple[int, int]] = set()
@@ -211,7 +221,12 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
         # each controller reports its compute times once a second (wall): wait for a report of the whole run
         job.spin_until(lambda: all(int(compute.get(a, {}).get("steps", "0")) >= final_step for a in topics.AXES
                                    if f"deadbeat_{a}" not in external), 5.0)
-    summary = summarise(req, s, Path(run_dir), bag_dir)
+    summary = summarise(req, s, Path(run_dir), bag_dir, files.plant.pickup.gain)
+    summary.update(files.summary())
+    if "plant" in external:
+        summary["plant"]["source"] = "the external plant's own plant_file"
+    if set(external) - {"plant"}:
+        summary["model"]["not_read_by"] = sorted(set(external) - {"plant"})   # external: their own model_file
     summary.update(law_compute_of_both(compute))
     summary["final_step"] = final_step          # the plant's step of the final status
     # simulated time of the run (start to final status) over the wall time it took
@@ -233,14 +248,17 @@ def law_compute_of_both(compute: dict[str, dict[str, str]]) -> dict:
     return out
 
 
-def summarise(req: CentringRequest, s: _Streams, run_dir: Path, bag_dir: Path | None) -> dict:
+def summarise(req: CentringRequest, s: _Streams, run_dir: Path, bag_dir: Path | None,
+              pickup_gain: float = 1.0) -> dict:
+    """The run's figures. ``pickup_gain``: the plant's pick-up gain (the estimator's figure is against the noise-free
+    reading ``gain x true deflection``: a gain error is no filter's to remove, and would hide its noise figure)."""
     final = next(m for m in s.status if m.state in (STATE_CENTRED, STATE_FAILED))
     offsets = np.array(s.truth_offset)
     # The estimator's figure is taken while the table is at rest (both slides stuck for SETTLED_STEPS), as when a
     # revolution is measured: during a table move, and for a few hundred ms after it, the surface runs away
     # faster than the filter's model of the spindle expects (its Q is sized for the spindle, not the table).
     steps = sorted(set(s.truth_defl) & set(s.raw) & set(s.est) & s.still)
-    truth = np.array([s.truth_defl[k] for k in steps])
+    truth = pickup_gain * np.array([s.truth_defl[k] for k in steps])
     raw = np.array([s.raw[k][1] for k in steps])
     est = np.array([s.est[k][0] for k in steps])
     ok = np.array([s.est[k][1] and not s.raw[k][2] for k in steps], dtype=bool)

@@ -36,7 +36,9 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 
 import numpy as np
-import yaml
+
+from micropos_bringup.jobs.config_files import read_mapping
+from micropos_bringup.jobs.machine_files import MachineChoice, MachineFiles, write_machine_files
 
 STATE_CENTRED, STATE_FAILED = 3, 4
 SIGNALS = ("estimate", "raw")
@@ -80,7 +82,7 @@ class SeparationRequest:
     spindle_error_harmonics: tuple[tuple[int, float, float], ...]
     part_form_harmonics: tuple[tuple[int, float, float], ...] | None
     timeout_sim_s: float
-    params_file: str = ""     # base machine YAML; empty: micropos_plant's machine.yaml
+    machine: MachineChoice = MachineChoice()   # the plant and the model (jobs/machine_files.py)
 
 
 def _triples(value, name: str):
@@ -102,22 +104,14 @@ def load_request(path: str | Path | None = None, **overrides) -> SeparationReque
     Raises ValueError naming the file and the key for a missing, unknown or malformed value.
     """
     p = Path(path) if path else default_config_path()
-    try:
-        with open(p, encoding="utf-8") as f:
-            tree = yaml.safe_load(f)
-    except OSError as exc:
-        raise ValueError(f"cannot read {p}: {exc.strerror}") from exc
-    except yaml.YAMLError as exc:
-        raise ValueError(f"{p} is not valid YAML: {exc}") from exc
-    if not isinstance(tree, dict):
-        raise ValueError(f"{p}: must hold a mapping at the top")
+    tree = read_mapping(p, "separation settings")
     names = {f.name for f in fields(SeparationRequest)}
     unknown = sorted(set(tree) - names)
     if unknown:
         raise ValueError(f"{p}: unknown key(s) {', '.join(unknown)}")
     values = dict(tree)
     values.update({k: v for k, v in overrides.items() if v is not None})
-    missing = sorted(n for n in names - set(values) if n != "params_file")
+    missing = sorted(n for n in names - set(values) if n != "machine")
     if missing:
         raise ValueError(f"{p}: missing key(s) {', '.join(missing)}")
     offset = values["placement_offset_m"]
@@ -126,7 +120,6 @@ def load_request(path: str | Path | None = None, **overrides) -> SeparationReque
     values["placement_offset_m"] = (offset[0], offset[1])
     values["spindle_error_harmonics"] = _triples(values["spindle_error_harmonics"], "spindle_error_harmonics") or ()
     values["part_form_harmonics"] = _triples(values["part_form_harmonics"], "part_form_harmonics")
-    values["params_file"] = str(values.get("params_file") or "")
     req = SeparationRequest(**values)
     check_request(req)
     return req
@@ -205,21 +198,11 @@ def machine_tree(req: SeparationRequest, base_tree: dict) -> dict:
     return tree
 
 
-def write_machine_yaml(req: SeparationRequest, out_path: Path):
-    """Write the run's machine YAML (from ``req.params_file`` or micropos_plant's) and return its MachineParams."""
-    from micropos_plant.params import default_params_path, load_params
-
-    base = Path(req.params_file) if req.params_file else default_params_path()
-    with open(base, encoding="utf-8") as f:
-        tree = yaml.safe_load(f)
-    out_path = Path(out_path)
-    out_path.parent.mkdir(parents=True, exist_ok=True)
-    header = (f"# Machine parameters of one `micropos run separation` run, written by the job from\n"
-              f"# {base}: the spindle speed and radial error, the part form, pose and the machine kind\n"
-              f"# replaced by the run's (micropos_bringup/config/separation.yaml); see the source for every\n"
-              f"# value's reason.\n")
-    out_path.write_text(header + yaml.safe_dump(machine_tree(req, tree), sort_keys=False), encoding="utf-8")
-    return load_params(out_path)
+def write_machine_files_of_run(req: SeparationRequest, run_dir: Path) -> MachineFiles:
+    """The run's ``plant.yaml`` and ``model.yaml`` in ``run_dir`` (:mod:`~micropos_bringup.jobs.machine_files`),
+    both with the run's spindle speed and error, part form, pose, kind and sensor (:func:`machine_tree`): the
+    plant simulates them, and the nodes read only the kind, the sensor and the speed of them."""
+    return write_machine_files(req.machine, run_dir, edit=lambda tree, role: machine_tree(req, tree))
 
 
 # ---------------------------------------------------------------------------------- pure data handling
@@ -491,23 +474,23 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
     say = progress or (lambda text: None)
     check_request(req)
     run_dir = Path(run_dir)
-    machine_yaml = run_dir / "machine.yaml"
-    params = write_machine_yaml(req, machine_yaml)
-    check_request(req, params.sample_period_s)
-    period = params.sample_period_s
+    files = write_machine_files_of_run(req, run_dir)
+    params, model = files.plant, files.model   # the truth; what the job and the nodes know
+    check_request(req, model.sample_period_s)
+    period = model.sample_period_s
     count = int(math.floor(samples_per_revolution(req.rpm, period)))
-    response = pickup_response(params, req.rpm, req.points, req.signal, req.estimator_preset)
+    response = pickup_response(model, req.rpm, req.points, req.signal, req.estimator_preset)
     psi = table_orientations(req.orientations)
-    pf = str(machine_yaml.resolve())
+    pf, mf = files.plant_overrides(), files.model_overrides()
     ox, oy = req.placement_offset_m
     overrides = {
-        "plant": {"params_file": pf, "seed": req.seed, "sensor": req.sensor, "machine_kind": req.machine_kind,
+        "plant": {**pf, "seed": req.seed, "sensor": req.sensor, "machine_kind": req.machine_kind,
                   "spindle_rpm": float(req.rpm), "part_offset_x_m": float(ox), "part_offset_y_m": float(oy),
                   "part_orientation_rad": 0.0},
-        "deadbeat_x": {"params_file": pf, "sensor": req.sensor},
-        "deadbeat_y": {"params_file": pf, "sensor": req.sensor},
-        "pickup_estimator": {"params_file": pf, "preset": req.estimator_preset},
-        "centring": {"params_file": pf, "machine_kind": req.machine_kind, "tolerance_m": float(req.tolerance_m),
+        "deadbeat_x": {**mf, "sensor": req.sensor},
+        "deadbeat_y": {**mf, "sensor": req.sensor},
+        "pickup_estimator": {**mf, "preset": req.estimator_preset},
+        "centring": {**mf, "machine_kind": req.machine_kind, "tolerance_m": float(req.tolerance_m),
                      "max_cycles": int(req.max_cycles), "spindle_rpm": float(req.rpm), "dwell_s": float(req.dwell_s),
                      "estimator_preset": req.estimator_preset},
     }
@@ -526,7 +509,7 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
         for client, what in ((centre, "the centring node's start"), (pose, "the plant's set_part_pose")):
             if not job.spin_until(client.service_is_ready, 20.0):
                 raise JobError(f"{what} service did not appear")
-        _hold_table(job, params, AxisReference, topics, qos)
+        _hold_table(job, model, AxisReference, topics, qos)
         job.start_plant(0)
         for n, psi_n in enumerate(psi):
             where = f"orientation {n + 1}/{req.orientations} ({math.degrees(psi_n):g} deg)"
@@ -571,9 +554,9 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
         "interpolated linearly onto the M angles; pick-up response divided out per harmonic",
         "rpm": float(req.rpm), "seed": int(req.seed), "machine_kind": req.machine_kind,
         "per_orientation": records, "sim_time_s": float(last_stamp), "job_time_s": time.monotonic() - t0,
-        "params_file": str(machine_yaml),
     })
-    summary["files"] = [str(p) for p in write_profiles(run_dir, np.array(profiles), result, truth, params)]
+    summary.update(files.summary())
+    summary["files"] = [str(p) for p in write_profiles(run_dir, np.array(profiles), result, truth, model)]
     summary["plots"] = [str(p) for p in plot_separation(run_dir, result, truth, report)]
     if bag_dir is not None:
         summary["bag"] = str(bag_dir)

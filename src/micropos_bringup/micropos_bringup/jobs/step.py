@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from micropos_bringup.jobs.graph_job import GraphJob, JobError
+from micropos_bringup.jobs.machine_files import MachineChoice, write_machine_files
 
 MID_TRAVEL_M = 0.0025
 
@@ -36,6 +37,7 @@ class StepRequest:
     sensor: str = "lvdt"
     duration_s: float = 2.0
     seed: int = 0
+    machine: MachineChoice = MachineChoice()   # the plant and the model (jobs/machine_files.py)
 
 
 def check_request(req: StepRequest, params) -> None:
@@ -62,16 +64,18 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
     from micropos_common.progress import ProgressReporter
     from micropos_control.compute_stats import COMPUTE_STATUS
     from micropos_msgs.msg import AxisReference, ControllerState, PlantTruth
-    from micropos_plant.params import load_params
 
-    params = load_params()
-    check_request(req, params)
+    files = write_machine_files(req.machine, Path(run_dir))
+    check_request(req, files.model)
+    params = files.plant   # the truth: the figures and the LP bound are the simulated table's
     other = "y" if req.axis == "x" else "x"
     initial = {req.axis: req.from_m, other: MID_TRAVEL_M}
     steps = round(req.duration_s / params.sample_period_s)
-    controller = {"law": req.controller, "saturation_v": req.saturation_v, "sensor": req.sensor}
+    controller = {"law": req.controller, "saturation_v": req.saturation_v, "sensor": req.sensor,
+                  **files.model_overrides()}
     overrides = {
-        "plant": {"initial_x_m": initial["x"], "initial_y_m": initial["y"], "sensor": req.sensor, "seed": req.seed},
+        "plant": {"initial_x_m": initial["x"], "initial_y_m": initial["y"], "sensor": req.sensor, "seed": req.seed,
+                  **files.plant_overrides()},
         "deadbeat_x": dict(controller), "deadbeat_y": dict(controller),
     }
     truth: list = []
@@ -124,6 +128,7 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
         # the controller reports its compute times once a second (wall): wait for the report of the whole run
         job.spin_until(lambda: int(compute.get(req.axis, {}).get("steps", "0")) >= steps, 5.0)
     summary = summarise(req, params, truth, states)
+    summary.update(files.summary())
     summary.update(compute_figures(compute.get(req.axis)))
     summary["real_time_factor"] = steps * params.sample_period_s / wall_s
     summary["plots"] = [str(p) for p in plot_step(req, truth, Path(run_dir), summary)]
