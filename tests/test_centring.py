@@ -37,10 +37,10 @@ from micropos_pickup.centring import (
 )
 from micropos_pickup.estimator import PickupEstimator, frequency_response, lag_s
 from micropos_plant.geometry import MachineGeometry, Spindle
-from micropos_plant.params import load_params
+from micropos_plant.params import load_model
 from micropos_plant.pickup import PickupArm, PickupSensor
 
-PARAMS = load_params()
+PARAMS = load_model()   # the rig's table is the centring's model unless a test gives it another (``model=``)
 T = PARAMS.sample_period_s
 MSG_DIR = Path(__file__).resolve().parent.parent / "src" / "micropos_msgs" / "msg"
 # most tests turn the spindle at 60 rpm (1000 steps a revolution) to stay fast; the closed loop runs at 6 rpm
@@ -60,7 +60,7 @@ class Rig:
     """Geometry + arm (+ sensor and estimator) + ideal table around one CentringController."""
 
     def __init__(self, offset=(0.0, 0.0), kind="rotating-stylus", *, params=None, start_xy=None, preset=None,
-                 seed=0, move_steps=200, orientation=0.3, state_every=1, **controller_kwargs):
+                 seed=0, move_steps=200, orientation=0.3, state_every=1, model=None, **controller_kwargs):
         p = params or params_with(kind)
         self.state_every = state_every   # in HOLD the controllers send their state every this many steps
         self.last_mode = [None, None]
@@ -76,7 +76,7 @@ class Rig:
             f = p.spindle.speed_rpm / 60.0
             controller_kwargs.setdefault("estimator_lag_s", lag_s(self.estimator.tuning, f))
             controller_kwargs.setdefault("estimator_gain", abs(frequency_response(self.estimator.tuning, f)))
-        self.cc = CentringController(p, **controller_kwargs)
+        self.cc = CentringController(model or p, **controller_kwargs)
         self.pos = list(start_xy or self.geometry.centring_point)
         self.ref = list(self.pos)
         self.move = None
@@ -117,7 +117,7 @@ class Rig:
             d, ok = out.deflection, out.valid
         else:
             flagged = abs(self.s[0]) > rng
-            d, ok = max(-rng, min(rng, self.s[0])), not flagged
+            d, ok = max(-rng, min(rng, self.params.pickup.gain * self.s[0])), not flagged
         if over is not None:
             flagged = over
             ok = not over
@@ -546,3 +546,56 @@ def test_the_largest_estimator_lag_of_the_run_is_reported():
     assert rig.statuses[-1].max_estimator_lag_steps == 100
     quiet = Rig((1e-4, 0.0), max_cycles=1).run(revolutions=1)
     assert quiet.cc.max_estimator_lag_steps == 0
+
+
+# ------------------------------------------------------------------------------------------ a table unlike its model
+def _true_map(params, x=2.5e-3, y=2.5e-3, h=1e-5):
+    """d e / d p of the plant's geometry by central differences, times the pick-up's gain: independent of MoveMap."""
+    g = MachineGeometry(params)
+    g.set_part_pose(0.3, 1e-4, -2e-4)
+    cols = []
+    for dx, dy in ((h, 0.0), (0.0, h)):
+        hi, lo = g.offset_table_frame(x + dx, y + dy), g.offset_table_frame(x - dx, y - dy)
+        cols.append([(hi[i] - lo[i]) / (2 * h) for i in range(2)])
+    return params.pickup.gain * np.array(cols).T
+
+
+def test_move_map_learns_a_gain_error_from_one_move_and_squareness_along_the_moves():
+    from micropos_pickup.move_map import MoveMap
+
+    plant = params_with(eps=4e-4).with_changes(pickup=dataclasses.replace(PARAMS.pickup, gain=1.02))
+    m_true = _true_map(plant)
+    mm = MoveMap(1e-4)
+    e0 = np.array([3e-4, -2e-4])
+    d0 = np.array(mm.correction(e0))
+    dp = -d0
+    e1 = e0 + m_true @ dp                       # what the table's move really did
+    assert np.hypot(*e1) > 5e-6                  # the model's correction leaves 2 %
+    assert mm.learn(tuple(dp), tuple(e1 - e0)) is not None
+    np.testing.assert_allclose(mm.matrix @ dp, m_true @ dp, rtol=1e-12, atol=1e-18)
+    e2 = e1 + m_true @ (-np.array(mm.correction(e1)))
+    assert np.hypot(*e2) < 2e-3 * np.hypot(*e1)  # the learned map corrects what is left
+    # an orthogonal second move teaches the rest: the whole map is then the plant's
+    dp2 = np.array([-dp[1], dp[0]])
+    assert mm.learn(tuple(dp2), tuple(m_true @ dp2)) is not None
+    np.testing.assert_allclose(mm.matrix, m_true, rtol=1e-9, atol=1e-12)
+    # refused: a short move (noise), a move that did what no table does (the part slipped), non-finite input
+    before = mm.matrix.copy()
+    assert mm.learn((3e-6, 0.0), (3.1e-6, 0.0)) is None
+    assert mm.learn((1e-4, 0.0), (-1e-4, 0.0)) is None
+    assert mm.learn((math.nan, 1e-4), (1e-4, 1e-4)) is None
+    np.testing.assert_array_equal(mm.matrix, before)
+
+
+def test_centring_a_table_whose_gain_and_squareness_differ_from_the_model_in_three_cycles():
+    # the plant: pick-up gain 2 % high and slides 5e-4 rad out of square; the centring's model: gain 1, 1e-4 rad.
+    # With the model's map alone each correction leaves 2 % (1.7 mm -> 33 um -> 0.7 um): 4 cycles. Learning the map
+    # from the first move, the second correction is exact to the first (coarse, 54-sample) measurement's accuracy.
+    model = params_with("rotating-table", eps=1e-4)
+    plant = params_with("rotating-table", eps=5e-4).with_changes(
+        pickup=dataclasses.replace(PARAMS.pickup, gain=1.02))
+    rig = Rig((1.4e-3, -0.9e-3), "rotating-table", params=plant, model=model).run(revolutions=8)
+    assert rig.done is not None and rig.done.success, rig.messages()
+    assert rig.done.cycle == 3 and len(rig.setpoints) == 2
+    assert math.hypot(*rig.true_eccentricity()) <= 1e-7
+    assert any("move map learned" in m for m in rig.messages())

@@ -36,9 +36,12 @@ first harmonic of the deflection over the spindle angle ``theta``, ``a cos theta
 * rotating-table (probing direction ``-theta`` in the table frame): ``e_t = (a, -b)``, which is also the
   offset in the spindle frame at the angle origin (``e_s = Rot(theta) e_t``).
 
-The status reports ``e_t``. Set-point: ``p_new = p - D`` with ``ex D_x + ey D_y = e_t`` (``D_y = e_ty / cos eps``,
-``D_x = e_tx - sin eps D_y``) and ``p`` the mean of the controllers' estimated positions over the measured
-revolution; refused when outside ``axes.<a>.working_range_m``.
+The status reports ``e_t``. Set-point: ``p_new = p - D`` with ``M D = e_t`` and ``p`` the mean of the controllers'
+estimated positions over the measured revolution; refused when outside ``axes.<a>.working_range_m``. ``M`` is the
+map from table moves to measured eccentricity (:mod:`micropos_pickup.move_map`): the model's ``[ex ey]`` at first
+(``D_y = e_ty / cos eps``, ``D_x = e_tx - sin eps D_y``), then learned from each move of at least 10 um and the
+change of ``e_t`` it made. A pick-up gain or a squareness unlike the model's is then corrected by the next move,
+not one cycle after another.
 
 Over range (the stylus off its range, eccentricity beyond it): the in-range samples, less
 ``recovery_samples`` after each over-range stretch (the estimator restarting), are fitted with the exact
@@ -79,6 +82,7 @@ from micropos_pickup.eccentricity import (
     fit_revolution,
     largest_angular_gap,
 )
+from micropos_pickup.move_map import MoveMap
 from micropos_plant.params import MACHINE_KINDS, MachineParams
 from micropos_plant.pickup import PickupArm
 
@@ -291,6 +295,8 @@ class CentringController:
         self.radius_at_zero = params.part.radius_m
         self.range_m = params.pickup.range_m
         self.orthogonality_error_rad = params.coupling.orthogonality_error_rad
+        # the model's map from moves to eccentricity, learned from every long move (kept across runs: same table)
+        self.move_map = MoveMap(self.orthogonality_error_rad)
         self.working_range = {a: params.axes[a].working_range_m for a in AXES}
         self._axes = {a: _AxisTrack() for a in AXES}
         self._phase = _IDLE
@@ -651,6 +657,12 @@ class CentringController:
         position = pos if isinstance(pos, tuple) else (math.nan, math.nan)
         record = CycleRecord(cycle=self._cycle, kind=kind, fit=fit, eccentricity_table=e_t, position=position,
                              set_point=None)
+        if self.history:
+            prev = self.history[-1]
+            learned = self.move_map.learn((position[0] - prev.position[0], position[1] - prev.position[1]),
+                                          (e_t[0] - prev.eccentricity_table[0], e_t[1] - prev.eccentricity_table[1]))
+            if learned:
+                found += f"; {learned}"
         self.history.append(record)
         if fit.residual_rms > self.not_round_rms_m:
             return self._finish(False, f"{found}: residual above {_um(self.not_round_rms_m)}, the part is not round "
@@ -671,7 +683,7 @@ class CentringController:
         if isinstance(pos, str):
             return self._finish(False, f"{found}: {pos}")
         gain = self.coarse_gain if kind == "coarse" else 1.0
-        dx, dy = table_correction(e_t, self.orthogonality_error_rad)
+        dx, dy = self.move_map.correction(e_t)
         target = (pos[0] - gain * dx, pos[1] - gain * dy)
         for a, value in zip(AXES, target, strict=True):
             lo, hi = self.working_range[a]
