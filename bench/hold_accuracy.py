@@ -1,8 +1,9 @@
 """How close the default law holds the table to its set-point with each table sensor: the centring's floor.
 
-Pure core (no ROS): the default plant (micropos_plant.Machine on config/machine.yaml) with both axes under the default
-``deadbeat`` law designed from the default model (config/model.yaml, which differs from it), the table started a few micrometres from a set-point at mid-travel (uniform in +-``--offset-um`` on each axis: a
-centring's fine step), run for 3 s; the true position then is compared with the set-point. With the LVDT the
+Pure core (no ROS): the default plant (micropos_plant.Machine on config/machine.yaml) with both axes under the
+default ``deadbeat`` law designed from the default model (config/model.yaml, which differs from it), the table
+started a few micrometres from a set-point at mid-travel (uniform in +-``--offset-um`` on each axis: a centring's
+fine step), run for 3 s; the true position then is compared with the set-point. With the LVDT the
 law's hold band is 50 nm; with the potentiometer it is 0.16 um, 3 sigma of the mean of 144 readings of a
 0.62 um-sigma sensor, so the table rests up to about twice that from where the law believes it is. A centring's
 tolerance below the vector error printed here is reached only by luck.

@@ -17,6 +17,7 @@ watch_from_start()  # first: the job's lifeline is watched while the rest of the
 
 import math
 import sys
+from dataclasses import replace
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.action import ActionServer, CancelResponse, GoalResponse
@@ -87,9 +88,11 @@ class CentringNode(Node):
     def _build(self, changes: dict) -> CentringController:
         v = {n: self.params.value(n) for n in CONTROLLER_PARAMS}
         v.update(changes)
-        # The estimate lags the surface: compensate the filter's phase and gain at the spindle frequency.
+        # The estimate lags the surface: compensate the filter's phase and gain at the spindle frequency, for the
+        # filter the estimator runs (its realistic Q follows the spindle speed, as in estimator_node)
         arm = PickupArm(self.machine.pickup, self.machine.sample_period_s)
-        filt = tuning(arm, v["estimator_preset"], self.machine)
+        at_speed = replace(self.machine, spindle=replace(self.machine.spindle, speed_rpm=v["spindle_rpm"]))
+        filt = tuning(arm, v["estimator_preset"], at_speed)
         f = v["spindle_rpm"] / 60.0
         return CentringController(self.machine, v["machine_kind"], v["tolerance_m"], v["max_cycles"],
                                   not_round_rms_m=v["not_round_rms_m"], dwell_s=v["dwell_s"],

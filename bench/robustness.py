@@ -1,0 +1,192 @@
+"""Robustness over drawn plants: the paper's move, short moves and a centring on tables the nodes do not know.
+
+Pure core (no ROS). For each of ``--plants`` N plants drawn around the default model with seeds ``S .. S+N-1``
+(micropos_plant.uncertainty, docs/UNCERTAINTY.md), everything designs from the *nominal* model (model.yaml) and runs
+on the drawn plant:
+
+* moves: the paper's 5 mm move on x (5 -> 0 mm) and on y (0 -> 5 mm), and short moves of 1 um, 10 um, 100 um and
+  1 mm on both axes, all at 2.5 V, with the default ``deadbeat`` law (micropos_control.simulate). A move succeeds
+  with overshoot <= 1 um, final error <= 0.1 um, settle time <= 1.3 x the *true plant's* LP minimum-time bound
+  (micropos_control.min_time on the drawn axis), never beyond the saturation, never at an end stop;
+* centring: the part at (300, -200) um, LVDT sensors, 30 rpm, the exact plant's stick-slip table under the two
+  laws, the realistic Kalman estimator and the centring (micropos_pickup), step by step as the lock-step graph
+  runs them. It succeeds when centred with the true eccentricity <= 0.1 um in at most 3 cycles.
+
+A plant whose drive cannot break a slide away at 2.5 V (stall force ``Ka U Kt / (Ra r)`` at most ``fs``) is
+reported beyond the drive and left out of the success rates: no law moves it.
+
+    scripts/with-env.sh python bench/robustness.py [--plants 20] [--seed 0] [--json]
+
+``--json`` keys: ``move_success_nominal``, ``centring_success_nominal`` (fractions), ``plants``,
+``beyond_drive`` (seeds), ``worst`` (the largest settle ratio, overshoot, final error over the moves),
+``failures`` (a list: seed, what, why). With the identified model (``_identified`` keys, issue 13) once
+identification exists.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from dataclasses import replace
+
+import numpy as np
+import yaml
+
+from micropos_control.discretise import discretise
+from micropos_control.interface import Mode
+from micropos_control.laws import make_controller, sensor_options
+from micropos_control.min_time import min_time_bound
+from micropos_control.simulate import simulate_step
+from micropos_pickup.centring import CentringController, Done, SetPoint
+from micropos_pickup.estimator import PickupEstimator, frequency_response, lag_s
+from micropos_plant.machine import Machine
+from micropos_plant.params import MachineParams, default_model_path, load_model, parse_params
+from micropos_plant.pickup import PickupArm
+from micropos_plant.uncertainty import draw_plant
+
+SATURATION_V = 2.5
+SHORT_MOVES_M = (1e-6, 1e-5, 1e-4, 1e-3)
+PART_OFFSET_M = (3e-4, -2e-4)
+CENTRING_RPM = 30.0
+
+
+def beyond_drive(plant: MachineParams, u: float = SATURATION_V) -> list[str]:
+    """The axes whose drive cannot break the slide away at ``u`` volts."""
+    return [name for name, ax in plant.axes.items() if ax.breakaway_voltage() >= u]
+
+
+def move(model: MachineParams, plant: MachineParams, axis: str, fr: float, to: float, seed: int) -> tuple[dict, str]:
+    """One move on the drawn plant under the model's law: (figures, '' or why it failed)."""
+    ax = plant.axes[axis]
+    bound = min_time_bound(discretise(ax, plant.sample_period_s), abs(to - fr), SATURATION_V,
+                           ax.coulomb_friction_n).time_s
+    run = simulate_step(model, "deadbeat", axis, fr, to, SATURATION_V, "lvdt", plant_params=plant, seed=seed,
+                        min_time_bound_s=bound, max_duration_s=3.0)
+    m = run.metrics
+    settle = m["settle_time_s"]
+    lo, hi = ax.end_stops_m
+    figures = {"settle_ratio": settle / bound if settle is not None else math.inf, "overshoot_m": m["overshoot_m"],
+               "final_error_m": m["final_error_m"]}
+    if settle is None or settle > 1.3 * bound:
+        return figures, f"settle {settle} s against 1.3 x the bound {bound:.4f} s"
+    if m["overshoot_m"] > 1e-6:
+        return figures, f"overshoot {m['overshoot_m'] * 1e6:.3f} um"
+    if m["final_error_m"] > 1e-7:
+        return figures, f"final error {m['final_error_m'] * 1e9:.1f} nm"
+    if np.max(np.abs(run.voltages)) > SATURATION_V:
+        return figures, "beyond the saturation"
+    if np.min(run.positions) <= lo or np.max(run.positions) >= hi:
+        return figures, "at an end stop"
+    return figures, ""
+
+
+def centring(model: MachineParams, plant: MachineParams, seed: int, max_steps: int = 120_000) -> tuple[dict, str]:
+    """A centring of the part at PART_OFFSET_M on the drawn plant, step by step: (figures, '' or why it failed)."""
+    at_speed = {n: p.with_changes(spindle=replace(p.spindle, speed_rpm=CENTRING_RPM))
+                for n, p in (("model", model), ("plant", plant))}
+    model, plant = at_speed["model"], at_speed["plant"]
+    T = model.sample_period_s
+    machine = Machine(plant, seed)
+    machine.set_part_pose(0.0, *PART_OFFSET_M)
+    machine.reset()
+    laws = [make_controller("deadbeat", model.axes[a], T, SATURATION_V, True, **sensor_options(model))
+            for a in ("x", "y")]
+    estimator = PickupEstimator(PickupArm(model.pickup, T), "realistic", model)
+    f = CENTRING_RPM / 60.0
+    cc = CentringController(model, estimator_lag_s=lag_s(estimator.tuning, f),
+                            estimator_gain=abs(frequency_response(estimator.tuning, f)))
+    s = machine.sample()
+    laws[0].set_reference(s.x_measured)   # the controllers hold the table where it stands (as the jobs do)
+    laws[1].set_reference(s.y_measured)
+    actions = cc.start()
+    done = None
+    for k in range(max_steps):
+        for a in actions:
+            if isinstance(a, SetPoint):
+                laws[0].set_reference(a.x_m)
+                laws[1].set_reference(a.y_m)
+            elif isinstance(a, Done):
+                done = a
+        if done is not None:
+            break
+        s = machine.sample()
+        outs = [laws[0].update(s.x_measured), laws[1].update(s.y_measured)]
+        e = estimator.update(k, s.pickup_measured, s.over_range)
+        actions = cc.feed(k, s.spindle_angle, s.revolution, e.deflection, e.valid, s.over_range)
+        for a, out in zip(("x", "y"), outs, strict=True):
+            actions += cc.axis_state(a, k, out.reference, out.estimated_position, int(out.mode), out.mode == Mode.FAULT)
+        machine.step(outs[0].voltage_applied, outs[1].voltage_applied)
+    s = machine.sample()
+    true = math.hypot(s.part_offset_x, s.part_offset_y)
+    figures = {"cycles": done.cycle if done else -1, "true_final_eccentricity_m": true}
+    if done is None:
+        return figures, f"not finished in {max_steps * T:g} s"
+    if not done.success:
+        return figures, done.message
+    if done.cycle > 3:
+        return figures, f"{done.cycle} cycles"
+    if true > 1e-7:
+        return figures, f"true eccentricity {true * 1e9:.1f} nm"
+    return figures, ""
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--plants", type=int, default=20)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args(argv)
+    if not 1 <= args.plants <= 10000 or not 0 <= args.seed < 2**31 - args.plants:
+        print("robustness: --plants in [1, 10000], --seed in [0, 2^31 - plants)", file=sys.stderr)
+        return 2
+    model_tree = yaml.safe_load(default_model_path().read_text())
+    model = load_model()
+    moves_ok = moves_n = cent_ok = cent_n = 0
+    beyond: list[int] = []
+    failures: list[dict] = []
+    worst = {"settle_ratio": 0.0, "overshoot_m": 0.0, "final_error_m": 0.0}
+    t0 = time.monotonic()
+    for seed in range(args.seed, args.seed + args.plants):
+        plant = parse_params(draw_plant(model_tree, seed)[0], f"seed {seed}")
+        if beyond_drive(plant):
+            beyond.append(seed)
+            continue
+        cases = [("x", 5e-3, 0.0), ("y", 0.0, 5e-3)]
+        cases += [(a, 2.5e-3, 2.5e-3 + d) for a in ("x", "y") for d in SHORT_MOVES_M]
+        for axis, fr, to in cases:
+            figures, why = move(model, plant, axis, fr, to, seed)
+            moves_n += 1
+            moves_ok += not why
+            worst = {key: max(value, figures[key]) for key, value in worst.items()}
+            if why:
+                failures.append({"seed": seed, "what": f"move {axis} {fr * 1e3:g} -> {to * 1e3:g} mm", "why": why})
+        figures, why = centring(model, plant, seed)
+        cent_n += 1
+        cent_ok += not why
+        if why:
+            failures.append({"seed": seed, "what": "centring", "why": why, **figures})
+        if not args.json:
+            print(f"seed {seed}: {sum(1 for f in failures if f['seed'] == seed)} failure(s)", file=sys.stderr)
+    result = {"plants": args.plants, "beyond_drive": beyond,
+              "move_success_nominal": moves_ok / moves_n if moves_n else math.nan,
+              "centring_success_nominal": cent_ok / cent_n if cent_n else math.nan,
+              "worst": worst, "failures": failures, "wall_time_s": time.monotonic() - t0}
+    if args.json:
+        print(json.dumps(result))
+        return 0
+    print(f"{args.plants} plants drawn from seed {args.seed} ({len(beyond)} beyond the drive at {SATURATION_V} V: "
+          f"{beyond})")
+    print(f"  moves     {moves_ok}/{moves_n} succeed ({result['move_success_nominal']:.3f}); worst settle ratio "
+          f"{worst['settle_ratio']:.3f} to the true plant's bound, overshoot {worst['overshoot_m'] * 1e6:.3f} um, "
+          f"final error {worst['final_error_m'] * 1e9:.1f} nm")
+    print(f"  centring  {cent_ok}/{cent_n} succeed ({result['centring_success_nominal']:.3f})")
+    for f in failures:
+        print(f"  seed {f['seed']}: {f['what']}: {f['why']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
