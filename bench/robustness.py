@@ -12,8 +12,9 @@ on the drawn plant:
   laws, the realistic Kalman estimator and the centring (micropos_pickup), step by step as the lock-step graph
   runs them. It succeeds when centred with the true eccentricity <= 0.1 um in at most 3 cycles.
 
-A plant whose drive cannot break a slide away at 2.5 V (stall force ``Ka U Kt / (Ra r)`` at most ``fs``) is
-reported beyond the drive and left out of the success rates: no law moves it.
+A plant whose drive cannot break a slide away at 2.5 V (stall force ``Ka U Kt / (Ra r)`` at most ``fs``), or for
+which a move has no LP bound (the linear model with its Coulomb friction cannot make it), is reported beyond the
+drive and left out of the success rates: no law moves it.
 
     scripts/with-env.sh python bench/robustness.py [--plants 20] [--seed 0] [--json]
 
@@ -151,11 +152,20 @@ def main(argv=None) -> int:
     t0 = time.monotonic()
     for seed in range(args.seed, args.seed + args.plants):
         plant = parse_params(draw_plant(model_tree, seed)[0], f"seed {seed}")
-        if beyond_drive(plant):
-            beyond.append(seed)
-            continue
         cases = [("x", 5e-3, 0.0), ("y", 0.0, 5e-3)]
         cases += [(a, 2.5e-3, 2.5e-3 + d) for a in ("x", "y") for d in SHORT_MOVES_M]
+        try:
+            if beyond_drive(plant):
+                raise ValueError(f"axes {beyond_drive(plant)} cannot break away at {SATURATION_V} V")
+            for axis, fr, to in cases:   # the LP bound exists for every move (else no law can make it)
+                ax = plant.axes[axis]
+                min_time_bound(discretise(ax, plant.sample_period_s), abs(to - fr), SATURATION_V,
+                               ax.coulomb_friction_n)
+        except ValueError as exc:
+            beyond.append(seed)
+            if not args.json:
+                print(f"seed {seed}: beyond the drive: {exc}", file=sys.stderr)
+            continue
         for axis, fr, to in cases:
             figures, why = move(model, plant, axis, fr, to, seed)
             moves_n += 1
