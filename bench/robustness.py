@@ -59,11 +59,17 @@ def beyond_drive(plant: MachineParams, u: float = SATURATION_V) -> list[str]:
     return [name for name, ax in plant.axes.items() if ax.breakaway_voltage() >= u]
 
 
-def move(model: MachineParams, plant: MachineParams, axis: str, fr: float, to: float, seed: int) -> tuple[dict, str]:
-    """One move on the drawn plant under the model's law: (figures, '' or why it failed)."""
+def true_bound(plant: MachineParams, axis: str, distance_m: float) -> float:
+    """The drawn plant's own LP minimum-time bound (s) of the move; ValueError if no input reaches it."""
     ax = plant.axes[axis]
-    bound = min_time_bound(discretise(ax, plant.sample_period_s), abs(to - fr), SATURATION_V,
-                           ax.coulomb_friction_n).time_s
+    return min_time_bound(discretise(ax, plant.sample_period_s), distance_m, SATURATION_V,
+                          ax.coulomb_friction_n).time_s
+
+
+def move(model: MachineParams, plant: MachineParams, axis: str, fr: float, to: float, seed: int,
+         bound: float) -> tuple[dict, str]:
+    """One move on the drawn plant under the model's law, against the plant's ``bound`` (s): (figures, '' or why)."""
+    ax = plant.axes[axis]
     run = simulate_step(model, "deadbeat", axis, fr, to, SATURATION_V, "lvdt", plant_params=plant, seed=seed,
                         min_time_bound_s=bound, max_duration_s=3.0)
     m = run.metrics
@@ -86,9 +92,8 @@ def move(model: MachineParams, plant: MachineParams, axis: str, fr: float, to: f
 
 def centring(model: MachineParams, plant: MachineParams, seed: int, max_steps: int = 120_000) -> tuple[dict, str]:
     """A centring of the part at PART_OFFSET_M on the drawn plant, step by step: (figures, '' or why it failed)."""
-    at_speed = {n: p.with_changes(spindle=replace(p.spindle, speed_rpm=CENTRING_RPM))
-                for n, p in (("model", model), ("plant", plant))}
-    model, plant = at_speed["model"], at_speed["plant"]
+    model = model.with_changes(spindle=replace(model.spindle, speed_rpm=CENTRING_RPM))
+    plant = plant.with_changes(spindle=replace(plant.spindle, speed_rpm=CENTRING_RPM))
     T = model.sample_period_s
     machine = Machine(plant, seed)
     machine.set_part_pose(0.0, *PART_OFFSET_M)
@@ -157,17 +162,15 @@ def main(argv=None) -> int:
         try:
             if beyond_drive(plant):
                 raise ValueError(f"axes {beyond_drive(plant)} cannot break away at {SATURATION_V} V")
-            for axis, fr, to in cases:   # the LP bound exists for every move (else no law can make it)
-                ax = plant.axes[axis]
-                min_time_bound(discretise(ax, plant.sample_period_s), abs(to - fr), SATURATION_V,
-                               ax.coulomb_friction_n)
+            # the LP bound exists for every move (else no law can make it)
+            bounds = [true_bound(plant, axis, abs(to - fr)) for axis, fr, to in cases]
         except ValueError as exc:
             beyond.append(seed)
             if not args.json:
                 print(f"seed {seed}: beyond the drive: {exc}", file=sys.stderr)
             continue
-        for axis, fr, to in cases:
-            figures, why = move(model, plant, axis, fr, to, seed)
+        for (axis, fr, to), bound in zip(cases, bounds, strict=True):
+            figures, why = move(model, plant, axis, fr, to, seed, bound)
             moves_n += 1
             moves_ok += not why
             worst = {key: max(value, figures[key]) for key, value in worst.items()}

@@ -210,10 +210,9 @@ def table_eccentricity(a: float, b: float, machine_kind: str) -> tuple[float, fl
 
 
 def table_correction(e_table: tuple[float, float], orthogonality_error_rad: float) -> tuple[float, float]:
-    """Axis moves ``(D_x, D_y)`` (m) with ``ex D_x + ey D_y = e_t``: moving the table by ``-D`` centres the part."""
-    ex, ey = e_table
-    dy = ey / math.cos(orthogonality_error_rad)
-    return ex - math.sin(orthogonality_error_rad) * dy, dy
+    """Axis moves ``(D_x, D_y)`` (m) with ``ex D_x + ey D_y = e_t``: moving the table by ``-D`` centres the part
+    (the model's :class:`~micropos_pickup.move_map.MoveMap`, before it has learned anything)."""
+    return MoveMap(orthogonality_error_rad).correction(e_table)
 
 
 def _finite(value, what: str) -> float:

@@ -41,7 +41,6 @@ class MoveMap:
         self.matrix = self.model.copy()
         self.min_move_m = float(min_move_m)
         self.max_gain_ratio = float(max_gain_ratio)
-        self.learned = 0
 
     def correction(self, e: tuple[float, float]) -> tuple[float, float]:
         """``D`` (m) with ``M D = e``: moving the table by ``-D`` centres the part."""
@@ -64,5 +63,4 @@ class MoveMap:
         if abs(np.linalg.det(updated)) < 0.25 * abs(np.linalg.det(self.model)):
             return None
         self.matrix = updated
-        self.learned += 1
         return f"move map learned from a {math.sqrt(n2) * 1e6:.1f} um move (gain {gain:.4f} along it)"

@@ -365,10 +365,15 @@ def load_params(path: str | Path | None = None) -> MachineParams:
         raise ParameterError(f"cannot read the parameter file {p}: {exc.strerror}") from exc
     except yaml.YAMLError as exc:
         raise ParameterError(f"{p} is not valid YAML: {exc}") from exc
+    return parse_file_tree(tree, p)
+
+
+def parse_file_tree(tree: Any, path: str | Path) -> MachineParams:
+    """:func:`parse_params` of a tree read from the file ``path``: every error names the file."""
     try:
-        return parse_params(tree, str(p))
+        return parse_params(tree, str(path))
     except ParameterError as exc:
-        raise ParameterError(f"{p}: {exc}") from exc
+        raise ParameterError(f"{path}: {exc}") from exc
 
 
 def load_model(path: str | Path | None = None) -> MachineParams:

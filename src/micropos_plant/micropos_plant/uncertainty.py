@@ -23,7 +23,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from micropos_plant.params import MachineParams, parse_params
+from micropos_plant.params import parse_params
 
 AXES = ("x", "y")
 
@@ -125,7 +125,3 @@ def _scale_arm_resonance(tree: dict, model_tree: dict, f: float) -> None:
     tree["pickup"]["arm_stiffness_n_m_per_rad"] = float(arm["arm_stiffness_n_m_per_rad"]) * f * f
     tree["pickup"]["arm_damping_n_m_s_per_rad"] = float(arm["arm_damping_n_m_s_per_rad"]) * f
 
-
-def drawn_params(model_tree: dict, seed: int) -> MachineParams:
-    """:func:`draw_plant`'s table as validated MachineParams."""
-    return parse_params(draw_plant(model_tree, seed)[0], f"a plant drawn with seed {seed}")

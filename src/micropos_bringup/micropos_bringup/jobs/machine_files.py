@@ -73,21 +73,20 @@ def resolve(choice: MachineChoice) -> tuple[dict, str, dict, str]:
 
     Raises ValueError (ParameterError is one) naming the file and the key for anything unreadable or invalid.
     """
-    from micropos_plant.params import default_model_path, default_params_path, load_params, parse_params
+    from micropos_plant.params import default_model_path, default_params_path, parse_file_tree
     from micropos_plant.uncertainty import draw_plant
 
     check_choice(choice)
     model_src = Path(choice.model_file) if choice.model_file else default_model_path()
     model_tree = read_mapping(model_src, "model")
-    load_params(model_src)   # a bad model is reported against its own file, before anything is drawn from it
+    parse_file_tree(model_tree, model_src)   # a bad model is reported against its own file, before any draw
     if choice.plant_perturbation is not None:
-        plant_tree, _ = draw_plant(model_tree, choice.plant_perturbation)
+        plant_tree, _ = draw_plant(model_tree, choice.plant_perturbation)   # validated by the draw
         plant_source = f"drawn around {_shown(model_src)} with seed {choice.plant_perturbation} (docs/UNCERTAINTY.md)"
-        parse_params(plant_tree, plant_source)
     else:
         plant_src = Path(choice.plant_file) if choice.plant_file else default_params_path()
         plant_tree = read_mapping(plant_src, "plant")
-        load_params(plant_src)
+        parse_file_tree(plant_tree, plant_src)
         plant_source = _shown(plant_src)
     return plant_tree, plant_source, model_tree, _shown(model_src)
 
