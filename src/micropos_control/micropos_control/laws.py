@@ -9,7 +9,9 @@ returns an :class:`~micropos_control.interface.AxisController`; ``law`` is one o
   LP approach (:class:`~micropos_control.approach.LpApproach`; milliseconds a step): the reference;
 * ``classic``: :class:`~micropos_control.classic.ClassicDeadbeat`, the paper's scheme as written;
 * ``pid``: :class:`~micropos_control.pid.PidLaw`, control_toolbox form;
-* ``ptos``: :class:`~micropos_control.ptos.PtosLaw`, Workman's proximate time-optimal servo.
+* ``ptos``: :class:`~micropos_control.ptos.PtosLaw`, Workman's proximate time-optimal servo;
+* ``identify``: :class:`~micropos_control.excitation.ExcitationProgram`, not a servo: the identification
+  manoeuvre around its set-point (ramps and pushes, open loop), then 0 V.
 
 ``options`` are passed to the law (e.g. ``sensor_noise_m``, ``sensor_resolution_m``, law tuning);
 :func:`sensor_options` gives the sensor ones from a machine parameter file.
@@ -19,14 +21,15 @@ from __future__ import annotations
 
 from micropos_control.classic import ClassicDeadbeat
 from micropos_control.deadbeat_law import DeadbeatLaw, DeadbeatLpLaw
+from micropos_control.excitation import ExcitationProgram
 from micropos_control.interface import AxisController
 from micropos_control.pid import PidLaw
 from micropos_control.ptos import PtosLaw
 from micropos_plant.params import AxisParams, MachineParams
 
-LAWS = ("deadbeat", "deadbeat_lp", "classic", "pid", "ptos")
+LAWS = ("deadbeat", "deadbeat_lp", "classic", "pid", "ptos", "identify")
 _CLASSES = {"deadbeat": DeadbeatLaw, "deadbeat_lp": DeadbeatLpLaw, "classic": ClassicDeadbeat, "pid": PidLaw,
-            "ptos": PtosLaw}
+            "ptos": PtosLaw, "identify": ExcitationProgram}
 SENSORS = ("lvdt", "potentiometer")
 
 

@@ -20,6 +20,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from micropos_control.discretise import discretise
+from micropos_control.excitation import MAX_STEPS
 from micropos_control.interface import AxisController
 from micropos_control.laws import make_controller, sensor_options
 from micropos_control.metrics import step_metrics
@@ -129,3 +130,55 @@ def simulate_step(params: MachineParams, law: str = "deadbeat", axis: str = "x",
                    target_m=float(to_m), times=arr["t"], positions=arr["x"], measured=arr["m"], voltages=arr["u"],
                    requested=arr["r"], modes=np.asarray(modes, dtype=int), other_positions=arr["o"],
                    metrics=metrics, controller=ctrl, compute_ns=compute[:len(times)].copy())
+
+
+@dataclass(frozen=True)
+class ExcitationRun:
+    """One axis' identification manoeuvre (:mod:`micropos_control.excitation`), simulated: what a bag holds of it.
+
+    ``voltages`` (N,) the command of step k (V, held over ``[t_k, t_k+1)``); ``measured`` (N,) the sensor reading
+    at ``t_k`` (m); ``positions`` (N,) the true position (m); ``modes`` (N,) the controller's mode (int);
+    ``controller`` the programme (its breakaway voltages, ``done``, ``failed``).
+    """
+
+    axis: str
+    voltages: np.ndarray
+    measured: np.ndarray
+    positions: np.ndarray
+    modes: np.ndarray
+    controller: AxisController
+
+
+def simulate_excitation(params: MachineParams, axis: str = "x", *, plant_params: MachineParams | None = None,
+                        saturation_v: float = 2.5, sensor: str = "lvdt", seed: int = 0) -> ExcitationRun:
+    """Run law ``identify`` on ``axis`` from mid-travel, the other axis at 0 V, until it is done or has failed.
+
+    ``params`` is the model the programme knows (its sensor, its travel); ``plant_params`` the simulated table
+    (default ``params``).
+    """
+    if axis not in ("x", "y"):
+        raise ValueError(f"axis must be 'x' or 'y', got {axis!r}")
+    plant = with_sensor(plant_params if plant_params is not None else params, sensor)
+    model_axis = params.axes[axis]
+    centre = 0.5 * sum(model_axis.working_range_m)
+    machine = Machine(plant, seed)
+    ctrl = make_controller("identify", model_axis, params.sample_period_s, saturation_v,
+                           **sensor_options(plant, plant.sensors.kind))
+    ctrl.set_reference(centre)
+    volts, meas, pos, modes = [], [], [], []
+    for _ in range(MAX_STEPS + 10):
+        s = machine.sample()
+        y_meas = s.x_measured if axis == "x" else s.y_measured
+        out = ctrl.update(y_meas)
+        modes.append(int(out.mode))
+        volts.append(out.voltage_applied)
+        meas.append(y_meas)
+        pos.append(s.x_position if axis == "x" else s.y_position)
+        if ctrl.done or ctrl.failed:
+            break
+        if axis == "x":
+            machine.step(out.voltage_applied, 0.0)
+        else:
+            machine.step(0.0, out.voltage_applied)
+    return ExcitationRun(axis=axis, voltages=np.asarray(volts), measured=np.asarray(meas),
+                         positions=np.asarray(pos), modes=np.asarray(modes, dtype=int), controller=ctrl)

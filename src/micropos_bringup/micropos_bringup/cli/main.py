@@ -13,7 +13,8 @@ import re
 import sys
 
 # Sub-command modules, in the order --help lists them.
-COMMANDS = ("run_cmd", "node_cmd", "demo_cmd", "design_cmd", "roundness_cmd", "bag_cmd", "bench_cmd")
+COMMANDS = ("run_cmd", "node_cmd", "demo_cmd", "design_cmd", "roundness_cmd", "bag_cmd", "identify_cmd",
+            "bench_cmd")
 
 
 #: a number or a comma-separated list of numbers that starts with a minus sign: a value, never an option

@@ -31,7 +31,7 @@ def _mm(text: str) -> float:
 
 
 def add_parser(sub) -> None:
-    p = sub.add_parser("run", help="run a job on the graph (step, centring, separation)")
+    p = sub.add_parser("run", help="run a job on the graph (step, centring, separation, identify)")
     jobs = p.add_subparsers(dest="job", metavar="JOB")
     s = jobs.add_parser("step", help="the paper's step manoeuvre (Figs. 3, 5, 6) through plant and controllers")
     s.add_argument("--axis", choices=("x", "y"), default="x")
@@ -87,6 +87,20 @@ def add_parser(sub) -> None:
                                                "(default runs/separation-<time>)")
     e.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     e.set_defaults(func=run_separation_cmd)
+    i = jobs.add_parser("identify", help="the identification manoeuvre through the graph, recorded and fitted",
+                        description="Each axis in turn runs ramps and pushes around mid-travel (law identify: open "
+                                    "loop, never beyond the saturation, at most 10 simulated s per axis); the run is "
+                                    "recorded and fitted as './micropos identify BAG' does, and the identified model "
+                                    "is written to the run folder (identified_model.yaml).")
+    i.add_argument("--axis", choices=("x", "y", "both"), default="both")
+    i.add_argument("--saturation-v", type=float, default=2.5)
+    i.add_argument("--sensor", choices=("lvdt", "pot", "potentiometer"), default="lvdt")
+    i.add_argument("--seed", type=int, default=0)
+    add_machine_options(i)
+    i.add_argument("--bag", default=None, help="record into this bag directory (default <run folder>/bag)")
+    i.add_argument("--out", default=None, help="run folder (default runs/identify-<time>)")
+    i.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    i.set_defaults(func=run_identify_cmd)
     p.set_defaults(func=lambda args: (p.print_help(sys.stderr), 2)[1])
 
 
@@ -289,4 +303,46 @@ def run_separation_cmd(args) -> int:
     print(f"  plots: {', '.join(summary['plots'])}")
     if bag:
         print(f"  bag: {bag}")
+    return 0
+
+
+def run_identify_cmd(args) -> int:
+    from micropos_bringup.jobs.identify import IdentifyRequest, axis_table, check_request, run_identify
+    from micropos_control.identification import IdentificationError
+    from micropos_plant.params import load_model
+
+    name = "micropos run identify"
+    sensor = "potentiometer" if args.sensor in ("pot", "potentiometer") else "lvdt"
+    try:
+        req = IdentifyRequest(axes=("x", "y") if args.axis == "both" else (args.axis,),
+                              saturation_v=args.saturation_v, sensor=sensor, seed=args.seed,
+                              machine=machine_choice(args))
+        check_request(req, load_model(req.machine.model_file))
+    except ValueError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    run_dir = default_run_dir("identify", args.out)
+    bag = Path(args.bag) if args.bag else run_dir / "bag"
+
+    def job():
+        try:
+            return run_identify(req, run_dir, bag, _say(args))
+        except IdentificationError as exc:
+            from micropos_bringup.jobs.graph_job import JobError
+
+            raise JobError(f"the recorded manoeuvre could not be fitted: {exc}") from exc
+
+    summary = _execute(name, job, run_dir)
+    if summary is None:
+        return 1
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{name}: done")
+    for line in axis_table(summary):
+        print(line)
+    print(f"  held at the model's values: {', '.join(summary['held_fixed'])}")
+    _print_machine(summary)
+    print(f"  identified model: {summary['identified_model']}")
+    print(f"  bag: {bag}")
     return 0
