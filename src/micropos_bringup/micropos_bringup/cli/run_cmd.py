@@ -100,6 +100,8 @@ def add_parser(sub) -> None:
     i.add_argument("--bag", default=None, help="record into this bag directory (default <run folder>/bag)")
     i.add_argument("--out", default=None, help="run folder (default runs/identify-<time>)")
     i.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    i.add_argument("--external-nodes", default="", metavar="NAME[,NAME]",
+                   help="nodes that run elsewhere, e.g. plant: a real table's driver (docs/IDENTIFICATION.md)")
     i.set_defaults(func=run_identify_cmd)
     p.set_defaults(func=lambda args: (p.print_help(sys.stderr), 2)[1])
 
@@ -218,15 +220,18 @@ def centring_request(args):
     return req
 
 
-def parse_external_nodes(text: str) -> tuple[str, ...]:
-    """``--external-nodes plant,centring`` -> ("plant", "centring"); each must be a node of the centring graph."""
+def parse_external_nodes(text: str, graph_nodes: tuple[str, ...] | None = None,
+                         job: str = "centring") -> tuple[str, ...]:
+    """``--external-nodes plant,centring`` -> ("plant", "centring"); each must be a node of the job's graph
+    (``graph_nodes``, default the centring's)."""
     from micropos_bringup.jobs.centring import CENTRING_NODES
 
+    graph_nodes = CENTRING_NODES if graph_nodes is None else graph_nodes
     names = tuple(n.strip() for n in text.split(",") if n.strip())
-    unknown = [n for n in names if n not in CENTRING_NODES]
+    unknown = [n for n in names if n not in graph_nodes]
     if unknown:
-        raise ValueError(f"--external-nodes: {', '.join(map(repr, unknown))} not in the centring graph; "
-                         f"it has {', '.join(CENTRING_NODES)}")
+        raise ValueError(f"--external-nodes: {', '.join(map(repr, unknown))} not in the {job} graph; "
+                         f"it has {', '.join(graph_nodes)}")
     if len(set(names)) != len(names):
         raise ValueError(f"--external-nodes names a node twice: {text!r}")
     return names
@@ -307,7 +312,13 @@ def run_separation_cmd(args) -> int:
 
 
 def run_identify_cmd(args) -> int:
-    from micropos_bringup.jobs.identify import IdentifyRequest, axis_table, check_request, run_identify
+    from micropos_bringup.jobs.identify import (
+        IDENTIFY_NODES,
+        IdentifyRequest,
+        axis_table,
+        check_request,
+        run_identify,
+    )
     from micropos_control.identification import IdentificationError
     from micropos_plant.params import load_model
 
@@ -318,6 +329,7 @@ def run_identify_cmd(args) -> int:
                               saturation_v=args.saturation_v, sensor=sensor, seed=args.seed,
                               machine=machine_choice(args))
         check_request(req, load_model(req.machine.model_file))
+        external = parse_external_nodes(args.external_nodes, IDENTIFY_NODES, "identify")
     except ValueError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
@@ -326,7 +338,7 @@ def run_identify_cmd(args) -> int:
 
     def job():
         try:
-            return run_identify(req, run_dir, bag, _say(args))
+            return run_identify(req, run_dir, bag, _say(args), external=external)
         except IdentificationError as exc:
             from micropos_bringup.jobs.graph_job import JobError
 

@@ -51,7 +51,15 @@ def check_request(req: IdentifyRequest, params) -> None:
         raise ValueError(f"unknown sensor {req.sensor!r}")
 
 
-def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=None) -> dict:
+IDENTIFY_NODES = ("plant", "deadbeat_x", "deadbeat_y")
+
+
+def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=None, *,
+                 external: tuple[str, ...] = ()) -> dict:
+    """The manoeuvre on each axis of ``req``, recorded to ``bag_dir``, then fitted (module docstring).
+
+    ``external``: nodes that run elsewhere (a real table's driver in place of ``plant``, docs/IDENTIFICATION.md).
+    """
     from micropos_common import qos, topics
     from micropos_msgs.msg import AxisReference, ControllerState
 
@@ -66,7 +74,7 @@ def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=No
     }
     latest: dict[str, object] = {}
     t_start = time.monotonic()
-    with GraphJob(("plant", "deadbeat_x", "deadbeat_y"), overrides, run_dir, bag_dir, progress) as job:
+    with GraphJob(IDENTIFY_NODES, overrides, run_dir, bag_dir, progress, external=tuple(external)) as job:
         node = job.node
         for a in topics.AXES:
             node.create_subscription(ControllerState, topics.controller_state_topic(a),
@@ -98,6 +106,8 @@ def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=No
     wall_s = time.monotonic() - t_start
     summary = identify_bag(bag_dir, files.model, req.axes)
     summary.update(files.summary())
+    if "plant" in external:
+        summary["plant"]["source"] = "the external plant (its own table)"
     summary["bag"] = str(bag_dir)
     summary["manoeuvre_wall_time_s"] = wall_s
     out = Path(run_dir) / "identified_model.yaml"
