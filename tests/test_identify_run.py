@@ -55,3 +55,15 @@ def test_run_identify_through_the_graph_then_identify_the_bag(tmp_path, capsys):
     args = parser.parse_args(["identify", str(bag), "--axis", "x"])
     assert args.func(args) == 2
     assert "no identification manoeuvre" in capsys.readouterr().err
+
+
+def test_a_slide_the_drive_cannot_break_away_fails_the_run_with_the_reason(tmp_path):
+    import pytest
+
+    from micropos_bringup.jobs.graph_job import JobError
+    from micropos_bringup.jobs.identify import IdentifyRequest, run_identify
+
+    # 0.6 V cannot break the default plant's x slide away (about 1.25 V needed): the programme ends in FAULT at 0 V
+    # and the controller says why on /diagnostics
+    with pytest.raises(JobError, match=r"did not break away.*\(/diagnostics: axis x: identify: the slide did not"):
+        run_identify(IdentifyRequest(axes=("x",), saturation_v=0.6), tmp_path / "run", tmp_path / "bag")

@@ -98,6 +98,7 @@ class DeadbeatNode(Node):
         self.last_feedback_ns: int | None = None
         self.last_state: tuple | None = None   # (mode, message) of the last controller_state published
         self.faulted = False
+        self._law_fault: str | None = None     # the message of the FAULT the law reported itself, if any
         self.add_on_set_parameters_callback(self._on_parameters)
         self.add_post_set_parameters_callback(self._after_parameters)
         self._pending_rebuild = False
@@ -197,6 +198,8 @@ class DeadbeatNode(Node):
         except MeasurementError as exc:
             self.diag.reject("feedback rejected", str(exc))
             out = self.controller.fault(f"bad measurement: {exc}")
+        else:
+            self._report_law_fault(out)
         pushing = ((msg.at_upper_stop and out.voltage_applied > 0.0)
                    or (msg.at_lower_stop and out.voltage_applied < 0.0))
         if pushing:
@@ -207,6 +210,17 @@ class DeadbeatNode(Node):
         self._publish(msg.step, msg.header.stamp, out, t0, c0)
         # after the command: the watchdog's bookkeeping (a read of the node's clock) does not delay it
         self.last_feedback_ns = self.get_clock().now().nanoseconds
+
+    def _report_law_fault(self, out) -> None:
+        """A law that ends in FAULT by itself (e.g. ``identify``: a slide that does not break away) says why on
+        /diagnostics once, and that it is clear when it leaves FAULT."""
+        law_fault = out.message if out.mode == Mode.FAULT else None
+        if law_fault != self._law_fault:
+            if law_fault is not None:
+                self.diag.fault("law fault", f"axis {self.axis}: {law_fault} (0 V)")
+            else:
+                self.diag.clear("law fault", f"axis {self.axis}: the law left FAULT")
+            self._law_fault = law_fault
 
     def on_watchdog(self) -> None:
         if self.last_feedback_ns is None:

@@ -60,6 +60,8 @@ def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=No
 
     ``external``: nodes that run elsewhere (a real table's driver in place of ``plant``, docs/IDENTIFICATION.md).
     """
+    from diagnostic_msgs.msg import DiagnosticArray
+
     from micropos_common import qos, topics
     from micropos_msgs.msg import AxisReference, ControllerState
 
@@ -73,12 +75,17 @@ def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=No
         "deadbeat_x": dict(controller), "deadbeat_y": dict(controller),
     }
     latest: dict[str, object] = {}
+    law_faults: list[str] = []        # what the controllers put on /diagnostics as "law fault"
+
+    def on_diagnostics(arr) -> None:
+        law_faults.extend(st.message for st in arr.status if st.name.endswith("law fault") and st.level != b"\x00")
     t_start = time.monotonic()
     with GraphJob(IDENTIFY_NODES, overrides, run_dir, bag_dir, progress, external=tuple(external)) as job:
         node = job.node
         for a in topics.AXES:
             node.create_subscription(ControllerState, topics.controller_state_topic(a),
                                      lambda msg, a=a: latest.__setitem__(a, msg), qos.STREAM_QOS)
+        node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS_QOS)
         refs = {a: node.create_publisher(AxisReference, topics.reference_topic(a), qos.LATCHED_QOS)
                 for a in req.axes}
         job.wait_subscribed(list(refs.values()))
@@ -100,7 +107,9 @@ def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=No
                 raise JobError(f"axis {a}: the identification manoeuvre did not end within {AXIS_TIMEOUT_S:g} s")
             st = latest[a]
             if st.mode == ControllerState.MODE_FAULT:
-                raise JobError(f"axis {a}: {st.message}")
+                job.spin_until(lambda: bool(law_faults), 5.0)    # the node's own word, on /diagnostics
+                said = f" (/diagnostics: {law_faults[-1]})" if law_faults else ""
+                raise JobError(f"axis {a}: {st.message}{said}")
             if progress:
                 progress(f"axis {a}: manoeuvre done at step {st.step}")
     wall_s = time.monotonic() - t_start
