@@ -20,11 +20,12 @@ still moves as the table does (:func:`equivalent_values` gives the values that w
 
 The fit:
 
-* **pushes** (each from rest, to rest): an output-error fit of ``(m, b, fc+, fc-)``. Each push is simulated from
-  rest at the mean of its 50 readings before it, with the recorded voltages, by the exact stick-slip integrator
+* **pushes** (each from rest, to rest): an output-error fit of ``(m, b, fc+, fc-)`` and each push's start
+  position. Each push is simulated from rest with the recorded voltages by the exact stick-slip integrator
   :class:`micropos_plant.axis.Axis` (the model's motor values, the fitted slide values), and
-  ``sum (y_sim[k] - y[k])^2`` over every step of every push and the rest after it is minimised
-  (``scipy.optimize.least_squares``, relative parameters, finite-difference Jacobian);
+  ``sum (y_sim[k] - y[k])^2`` over every step of every push, the 50 readings of the rest before it and the rest
+  after it is minimised (``scipy.optimize.least_squares``, relative parameters, finite-difference Jacobian; the
+  start positions, on which the motion does not depend, in closed form: variable projection);
 * **ramps** (``u`` rising by a constant step until the slide moves): the breakaway step ``j`` is the one whose
   simulated motion fits the readings best; ``fs`` lies in ``(G u[j-1], G u[j]]``; every ``j`` that a likelihood-ratio
   test at 95 % does not reject widens that interval, whose middle is the value and half-width the ci95;
@@ -59,7 +60,6 @@ IDENTIFIED = ("moving_mass_kg", "viscous_friction_n_s_per_m", "static_friction_n
 MAX_REST_AFTER = 400             # steps of the rest after a motion that its fit includes
 REST_BEFORE = 50                 # readings before a motion averaged for its start position
 MIN_REST_STEPS = 100             # a motion is a run of non-zero commands after at least this many zero ones
-OFFSET_UNIT_M = 1e-8             # the unit of a push's fitted start offset (m)
 TAU_STEP = 0.01                  # relative change of La/Ra for the sensitivity of the fit to it
 #: the held electrical time constant La/Ra is known to +-18 %: the armature resistance's +-15 % (docs/UNCERTAINTY.md)
 #: makes it 0.87-1.18 of the datasheet's
@@ -241,33 +241,35 @@ def identify_axis(axis_name: str, voltages, measured, model_axis: AxisParams,
     scale = theta0.copy()
 
     def push_residuals(x: np.ndarray, held: AxisParams) -> np.ndarray:
-        """Simulated minus measured positions over every push (from its rest before to the next motion); ``x``:
-        the slide values relative to their first guesses, then each push's start offset (units of 10 nm)."""
-        mass, b, fc_pos, fc_neg = x[:4] * scale
+        """Simulated minus measured positions over every push, from its rest before to the next motion, ``x`` the
+        slide values relative to their first guesses. Each push's start is also free: the motion does not depend
+        on where it starts, so its best offset is the mean residual of the push, taken out here (variable
+        projection: the Jacobian of these residuals gives the slide values' covariance with the offsets free)."""
+        mass, b, fc_pos, fc_neg = x * scale
         out = []
-        for i, m in enumerate(pushes):
+        for m in pushes:
             fc = fc_pos if m.direction > 0 else fc_neg
             axis = _slide(held, mass, b, fs[m.direction], fc)
-            start = starts[m] + OFFSET_UNIT_M * x[4 + i]
-            out.append(start - y[m.start - REST_BEFORE + 1:m.start + 1])
-            out.append(_simulate(axis, T, start, u[m.start:m.end - 1]) - y[m.start + 1:m.end])
+            start = starts[m]
+            seg = np.concatenate([start - y[m.start - REST_BEFORE + 1:m.start + 1],
+                                  _simulate(axis, T, start, u[m.start:m.end - 1]) - y[m.start + 1:m.end]])
+            out.append(seg - seg.mean())
         return np.concatenate(out)
 
     n_slide = 4
-    x0 = np.concatenate([np.ones(n_slide), np.zeros(len(pushes))])
+    x0 = np.ones(n_slide)
     fs_ci = {1: math.nan, -1: math.nan}
     for _ in range(2):
         fit = least_squares(lambda x: push_residuals(x, model_axis), x0, diff_step=1e-7, xtol=1e-12, ftol=1e-12,
-                            gtol=1e-12, bounds=(np.r_[np.full(n_slide, 0.05), np.full(len(pushes), -np.inf)],
-                                                np.r_[np.full(n_slide, 20.0), np.full(len(pushes), np.inf)]))
+                            gtol=1e-12, bounds=(np.full(n_slide, 0.05), np.full(n_slide, 20.0)))
         x0 = fit.x
-        mass, b, fc_pos, fc_neg = x0[:n_slide] * scale
+        mass, b, fc_pos, fc_neg = x0 * scale
         for s in (1, -1):
             fc = fc_pos if s > 0 else fc_neg
             fs[s], fs_ci[s] = _breakaway(ramps[s][0], u, y, starts[ramps[s][0]], model_axis, T, mass, b, fc, g)
     residuals = push_residuals(x0, model_axis)
     jac = fit.jac
-    n, p = residuals.size, x0.size
+    n, p = residuals.size, n_slide + len(pushes)       # the offsets took one degree of freedom each
     s2 = float(residuals @ residuals) / max(n - p, 1)
     jinv = np.linalg.pinv(jac)
     cov = s2 * (jinv @ jinv.T) * _correlation_factor(residuals)
@@ -278,7 +280,7 @@ def identify_axis(axis_name: str, voltages, measured, model_axis: AxisParams,
     cov = cov + np.outer(d_theta, d_theta) * u_tau ** 2
     sd = np.sqrt(np.diag(cov))[:n_slide] * scale
     ci = 1.96 * sd
-    mass, b, fc_pos, fc_neg = x0[:n_slide] * scale
+    mass, b, fc_pos, fc_neg = x0 * scale
     fc_mean_ci = 1.96 * 0.5 * math.sqrt(max(sd[2] ** 2 + sd[3] ** 2 + 2.0 * cov[2, 3] * scale[2] * scale[3], 0.0))
     values = {
         "moving_mass_kg": Estimate(float(mass), float(ci[0])),
