@@ -90,6 +90,36 @@ def test_the_manoeuvre_stays_inside_its_saturation_its_travel_and_its_time(plant
         assert run.positions.max() - run.positions.min() > 1e-3
 
 
+@pytest.mark.parametrize("start_mm", [3.7, 0.4])
+def test_from_an_off_centre_start_the_manoeuvre_stays_inside_its_guard(start_mm):
+    run = simulate_excitation(MODEL, "x", plant_params=load_params(), start_m=start_mm * 1e-3)
+    assert run.controller.done, run.controller.failed
+    guard = run.controller._guard
+    assert 0.0025 - guard <= run.positions.min() and run.positions.max() <= 0.0025 + guard
+    assert guard <= 0.0022 + 1e-12
+
+
+def test_a_start_with_no_room_for_a_push_ends_in_fault_before_it():
+    run = simulate_excitation(MODEL, "x", plant_params=load_params(), start_m=4.6e-3)
+    assert "too near the end" in run.controller.failed
+    assert run.modes[-1] == Mode.FAULT and run.voltages[-1] == 0.0
+    assert run.positions.max() < 4.61e-3
+
+
+def test_a_controller_fault_ends_the_programme_with_the_reason():
+    ctl = make_controller("identify", MODEL.axes["x"], T, 2.5)
+    ctl.set_reference(0.0025)
+    for _ in range(300):                         # rest, then the ramp has begun
+        out = ctl.update(0.0025)
+    assert out.voltage_applied > 0.0
+    ctl.fault("stale feedback")
+    out = ctl.update(0.0025)
+    assert out.mode == Mode.FAULT and out.voltage_applied == 0.0 and "interrupted" in out.message
+    assert not ctl.done and "interrupted" in ctl.failed
+    ctl.set_reference(0.0025)                    # a new set-point starts it again
+    assert ctl.update(0.0025).mode == Mode.APPROACH
+
+
 def test_a_slide_that_cannot_break_away_ends_in_fault_at_zero_volts():
     # 0.6 V cannot break the default plant's slides away (about 1.25 V needed)
     run = simulate_excitation(MODEL, "x", plant_params=load_params(), saturation_v=0.6)
@@ -115,8 +145,9 @@ def test_the_equivalent_slide_moves_the_model_as_the_plant_moves(seed):
     voltages, follows the plant axis to 3e-4 of the travel (what is left: the held electrical time constant, about
     20 us, which the fit's ci95 counts); the model's own slide values miss by over 1 %."""
     plant = drawn(seed)
+    # full drive and braking, a push near the breakaway voltage, and a slow ramp through it (static friction)
     voltages = np.concatenate([np.full(40, 2.5), np.full(30, -2.5), np.zeros(200), np.full(60, -1.9),
-                               np.full(25, 2.5), np.zeros(200)])
+                               np.full(25, 2.5), np.zeros(200), -np.arange(1, 1001) * 2.5e-3, np.zeros(300)])
     for axis in ("x", "y"):
         pa, ma = plant.axes[axis], MODEL.axes[axis]
         eq = equivalent_values(pa, ma)
@@ -211,36 +242,58 @@ def test_a_manoeuvre_cut_short_or_broken_is_refused():
 
 # ----------------------------------------------------------------------------------- a bag, and the CLI on it
 def write_manoeuvre_bag(bag_dir: Path, runs: dict, *, law: str = "identify", drop_step: int | None = None,
-                        stop_at: int | None = None) -> None:
+                        stop_at: int | None = None, plant_report: tuple | None = None,
+                        command_type: str = "micropos_msgs/msg/AxisCommand") -> None:
     """A bag of our message types holding each axis' simulated manoeuvre one after the other (as run identify
-    records it: the other axis at 0 V), serialized by rosbags from the .msg sources."""
+    records it: the other axis at 0 V), serialized by rosbags from the .msg sources. ``plant_report`` ``(step,
+    key, message)``: a plant status on /diagnostics at that step; ``command_type``: the commands' type (a wrong one
+    carries the position field only)."""
+    from rosbags.typesys import get_types_from_msg
     from test_bag_cmd import OUR_MSGS, build, make_store, stamp
 
+    from micropos_bringup.bag.schema import message_definition
     from micropos_bringup.bag.writer import BagWriter
 
     store = make_store()     # our message types, the axis' three among them
+    diag = "diagnostic_msgs/msg/DiagnosticArray"
+    for type_name in (diag, "diagnostic_msgs/msg/DiagnosticStatus", "diagnostic_msgs/msg/KeyValue"):
+        store.register(get_types_from_msg(message_definition(type_name, OUR_MSGS), type_name))
     types = {f"/table/{a}/{kind}": f"micropos_msgs/msg/{name}" for a in ("x", "y")
              for kind, name in (("command", "AxisCommand"), ("feedback", "AxisFeedback"),
                                 ("controller_state", "ControllerState"))}
+    for a in ("x", "y"):
+        types[f"/table/{a}/command"] = command_type
+    types["/diagnostics"] = diag
 
     offset = {"x": 0, "y": len(runs["x"].voltages) if "x" in runs else 0}
     with BagWriter(bag_dir, share_dirs=OUR_MSGS, fsync=False) as writer:
         for topic, type_name in types.items():
             writer.add_topic(topic, type_name, [], "")
         for axis, run in runs.items():
-            for i, (u, y, mode) in enumerate(zip(run.voltages, run.measured, run.modes, strict=True)):
+            for i, (u, y, mode, text) in enumerate(zip(run.voltages, run.measured, run.modes, run.messages,
+                                                       strict=True)):
                 k = offset[axis] + i
                 if stop_at is not None and k >= stop_at:
                     break
                 log = 1_700_000_000_000_000_000 + k * 1_000_000
-                items = [("feedback", {"position": float(y)}), ("command", {"voltage": float(u)}),
-                         ("controller_state", {"law": law, "mode": int(mode), "voltage_applied": float(u)})]
+                command = {"voltage": float(u)} if command_type.endswith("AxisCommand") else {"position": float(u)}
+                items = [("feedback", {"position": float(y)}), ("command", command),
+                         ("controller_state", {"law": law, "mode": int(mode), "voltage_applied": float(u),
+                                               "message": text})]
                 for kind, values in items:
                     if k == drop_step and kind == "command":
                         continue
                     topic = f"/table/{axis}/{kind}"
-                    msg = build(store, types[topic], header=stamp(store, k), step=k, **values)
+                    fields = {"header": stamp(store, k), **values}
+                    if types[topic] != "micropos_msgs/msg/AxisReference":
+                        fields["step"] = k
+                    msg = build(store, types[topic], **fields)
                     writer.write(topic, bytes(store.serialize_cdr(msg, types[topic])), log, log, k * 1_000_000)
+                if plant_report is not None and k == plant_report[0]:
+                    status = build(store, "diagnostic_msgs/msg/DiagnosticStatus", level=2,
+                                   name=f"plant: {plant_report[1]}", message=plant_report[2])
+                    msg = build(store, diag, header=stamp(store, k), status=[status])
+                    writer.write("/diagnostics", bytes(store.serialize_cdr(msg, diag)), log, log, k * 1_000_000)
 
 
 def cli(argv, capsys):
@@ -302,13 +355,34 @@ def test_identify_refuses_a_bag_without_a_whole_manoeuvre(manoeuvre_runs, tmp_pa
         write_manoeuvre_bag(bag, {"x": runs["x"]}, drop_step=700)
     status, out, err = cli(["identify", str(bag), "--axis", "x", "--json"], capsys)
     assert status == 2 and out == ""
-    assert message in err and "Traceback" not in err
+    assert message in err
 
 
-def test_identify_refuses_what_is_not_a_bag_or_a_model(tmp_path, capsys):
+def test_identify_refuses_a_failed_manoeuvre(tmp_path, capsys):
+    run = simulate_excitation(MODEL, "x", plant_params=load_params(), saturation_v=0.6)
+    write_manoeuvre_bag(tmp_path / "bag", {"x": run})
+    status, _, err = cli(["identify", str(tmp_path / "bag"), "--axis", "x"], capsys)
+    assert status == 2 and "the manoeuvre failed" in err and "did not break away" in err
+
+
+def test_identify_refuses_a_bag_whose_plant_did_not_apply_the_commands(manoeuvre_runs, tmp_path, capsys):
+    _, runs = manoeuvre_runs
+    bag = tmp_path / "bag"
+    write_manoeuvre_bag(bag, {"x": runs["x"]}, plant_report=(900, "command missing: x", "step 900: no command from "
+                                                                 "axis x within 1 s: holding 0 V until it answers"))
+    status, _, err = cli(["identify", str(bag), "--axis", "x"], capsys)
+    assert status == 2 and "not what the table got" in err and "command missing" in err
+
+
+def test_identify_refuses_what_is_not_a_bag_a_loop_or_a_model(manoeuvre_runs, tmp_path, capsys):
     status, _, err = cli(["identify", str(tmp_path / "missing")], capsys)
     assert status == 2 and "does not exist" in err
+    _, runs = manoeuvre_runs
+    write_manoeuvre_bag(tmp_path / "bag", {"x": runs["x"]})
     bad_model = tmp_path / "model.yaml"
     bad_model.write_text("axes: [1, 2]\n")
-    status, _, err = cli(["identify", str(tmp_path), "--model", str(bad_model)], capsys)
-    assert status == 2 and "Traceback" not in err
+    status, _, err = cli(["identify", str(tmp_path / "bag"), "--model", str(bad_model)], capsys)
+    assert status == 2 and str(bad_model) in err
+    write_manoeuvre_bag(tmp_path / "wrong", {"x": runs["x"]}, command_type="micropos_msgs/msg/AxisReference")
+    status, _, err = cli(["identify", str(tmp_path / "wrong"), "--axis", "x"], capsys)
+    assert status == 2 and "carries micropos_msgs/msg/AxisReference" in err

@@ -41,7 +41,7 @@ def test_run_identify_through_the_graph_then_identify_the_bag(tmp_path, capsys):
     y = read_axis_streams(bag, "y")
     x = read_axis_streams(bag, "x")
     assert np.max(np.abs(y.voltages)) <= 2.5 and np.ptp(y.measured) > 1e-3
-    assert np.all(x.voltages == 0.0) and np.ptp(x.measured) < 5e-8
+    assert np.all(x.voltages == 0.0) and np.ptp(x.measured) < 2e-7      # noise and 10 nm steps: a slip is um
     # the identified model is a model file; `identify BAG` on the same bag says the same
     identified = load_model(summary["identified_model"])
     assert identified.axes["y"].moving_mass_kg == values["moving_mass_kg"]["value"]

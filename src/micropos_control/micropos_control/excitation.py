@@ -17,10 +17,13 @@ the Coulomb force of each direction from pushes at several voltages. The program
     done        0 V, HOLD
 
 with ``v[k] = (y[k] - y[k-1]) / T``. Each push starts from rest, so the fit simulates each one from a known state.
-A push never passes ``c +- guard`` (the guard keeps ``PUSH_MARGIN_M`` inside the working range); braking takes
-less travel than pushing (the drive and the friction both decelerate), so the table stays inside the range. A
-slide that does not break away at ``U`` ends the programme in FAULT, 0 V, with the reason; so does one that does
-not come to rest in ``STILL_TIMEOUT_STEPS``. Modes: APPROACH while the programme drives, HOLD when it is done; the
+Braking takes less travel than pushing (the drive and the friction both decelerate), so a push of length ``D``
+from ``y0`` ends at rest within ``2 D`` of ``y0``: each push's ``D`` is at most PUSH_DISTANCE_M and at most half the
+room left between ``y0`` and ``c + s guard`` (the guard keeps ``PUSH_MARGIN_M`` inside the working range), so the
+table never leaves ``c +- guard``, wherever it starts. A push with less than MIN_PUSH_M of room, a slide that does
+not break away at ``U`` or does not come to rest in ``STILL_TIMEOUT_STEPS`` ends the programme in FAULT, 0 V, with
+the reason; so does a fault of the controller (stale feedback, a bad reading, an end stop): the programme does not
+go on after one, a new set-point starts it again. Modes: APPROACH while the programme drives, HOLD when it is done; the
 message names the phase (``"identify: push +0.60 (3 of 6)"``), which the fit does not need: it reads the voltages.
 
 Its length: about 1 s of ramps and 2-4 s of pushes per axis at 2.5 V (at most ``MAX_STEPS``: 10 s).
@@ -42,6 +45,7 @@ STILL_TIMEOUT_STEPS = 2000          # a slide not still after this many steps of
 PUSH_FRACTIONS = (1.0, 0.6, 0.3)    # push voltages, as fractions of the way from breakaway to saturation
 PUSH_DISTANCE_M = 1.0e-3            # each push's travel before braking (m)
 PUSH_MARGIN_M = 0.3e-3              # the guard keeps this far inside the working range (m)
+MIN_PUSH_M = 0.2e-3                 # a push shorter than this tells too little: FAULT instead
 PUSH_TIMEOUT_STEPS = 1500           # a push longer than this brakes anyway
 BRAKE_END = 0.25                    # braking ends at this fraction of the push's peak speed
 MAX_STEPS = 10000                   # the whole programme, at most (steps)
@@ -68,6 +72,12 @@ class ExcitationProgram(AxisController):
         self._reset_law()
 
     # ------------------------------------------------------------------------------------------------ state
+    def _on_fault(self) -> None:
+        """A controller fault (stale feedback, a bad reading, an end stop) ends the programme: FAULT, 0 V."""
+        if self._phase not in ("wait", "done", "fault"):
+            self._fail("interrupted by a controller fault (stale feedback, a bad reading or an end stop); "
+                       "a new set-point starts the manoeuvre again")
+
     def _reset_law(self) -> None:
         self._phase = "wait"
         self._k = 0                     # steps since the programme started
@@ -92,7 +102,6 @@ class ExcitationProgram(AxisController):
                                 f"range [{lo}, {hi}] m of axis {self.axis.name}")
         self._reset_law()
         self._guard = room
-        self._push_distance = min(PUSH_DISTANCE_M, 0.5 * room)
         self._phase = "rest"
         self._after_rest = "ramp+"
 
@@ -139,6 +148,14 @@ class ExcitationProgram(AxisController):
             if self._phase == "done":
                 self.done = True
                 return LawCommand(0.0, Mode.HOLD, "identify: done")
+            if self._phase == "push":
+                s = self.pushes[self._push][1]
+                room = self._guard - s * (self._y0 - self._reference)    # to c + s guard
+                self._push_distance = min(PUSH_DISTANCE_M, 0.5 * room)
+                if self._push_distance < MIN_PUSH_M:
+                    return self._fail(f"the slide rests at {self._y0:.6f} m, too near the end of the manoeuvre's "
+                                      f"range (centre {self._reference} m +- {self._guard:.4f} m) for a push "
+                                      f"towards {'+' if s > 0 else '-'}x")
         if self._phase in ("ramp+", "ramp-"):
             s = 1 if self._phase == "ramp+" else -1
             if abs(y - self._y0) >= self.detect_m:
@@ -154,8 +171,7 @@ class ExcitationProgram(AxisController):
         if self._phase == "push":
             self._peak = max(self._peak, s * speed)
             travelled = s * (y - self._y0)
-            beyond = s * (y - self._reference) >= self._guard
-            if not (travelled >= self._push_distance or beyond or self._phase_k > PUSH_TIMEOUT_STEPS):
+            if not (travelled >= self._push_distance or self._phase_k > PUSH_TIMEOUT_STEPS):
                 u_b = self.breakaway_voltages[0 if s > 0 else 1]
                 return self._command(s * (u_b + fraction * (u_sat - u_b)), f"identify: {label}")
             self._phase, self._phase_k = "brake", 1

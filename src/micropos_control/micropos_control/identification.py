@@ -31,9 +31,11 @@ The fit:
   test at 95 % does not reject widens that interval, whose middle is the value and half-width the ci95;
 * the two alternate twice (the pushes' breakaway timing depends on ``fs`` by microseconds).
 
-ci95 of the push parameters: ``1.96 sqrt(diag(s^2 (J^T J)^-1))`` with ``s^2`` the residual variance, widened by
-the residuals' correlation (``1 + 2 sum_{l<=20} rho_l``, at least 1). It counts the sensor noise, not errors of the
-held values.
+ci95 of the push parameters: ``1.96 sqrt(diag(C))``, ``C = s^2 (J^T J)^-1 c + g g^T u_tau^2``: ``s^2`` the
+residual variance, ``c = 1 + 2 sum_{l<=20} rho_l`` (at least 1) the residuals' correlation, and a type-B term for the
+one held value whose error does not merely rescale the forces, the electrical time constant ``La/Ra``: ``g`` the fit's
+sensitivity to its logarithm, ``u_tau`` its standard uncertainty (ELECTRICAL_TAU_TOLERANCE, uniform). It counts
+neither a force-scale error of the held values nor an error of ``La`` beyond that range.
 """
 
 from __future__ import annotations
@@ -45,6 +47,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy.optimize import least_squares
 
+from micropos_control.friction_comp import SlideModel
 from micropos_plant.axis import Axis
 from micropos_plant.params import AxisParams
 
@@ -61,8 +64,8 @@ MAX_REST_AFTER = 400             # steps of the rest after a motion that its fit
 REST_BEFORE = 50                 # readings before a motion averaged for its start position
 MIN_REST_STEPS = 100             # a motion is a run of non-zero commands after at least this many zero ones
 TAU_STEP = 0.01                  # relative change of La/Ra for the sensitivity of the fit to it
-#: the held electrical time constant La/Ra is known to +-18 %: the armature resistance's +-15 % (docs/UNCERTAINTY.md)
-#: makes it 0.87-1.18 of the datasheet's
+#: the held electrical time constant La/Ra is taken as known to +-18 %: the armature resistance's +-15 % range of
+#: docs/UNCERTAINTY.md makes it 0.87-1.18 of the datasheet's (La's own tolerance is not counted)
 ELECTRICAL_TAU_TOLERANCE = 0.18
 LAGS = 20                        # residual autocorrelation lags counted in the ci95
 BREAKAWAY_SEARCH_PAST = 10      # ramp steps walked past the best-fitting breakaway step
@@ -83,8 +86,9 @@ class Estimate:
 
 @dataclass(frozen=True)
 class Motion:
-    """Steps ``[start, end)`` of one motion: ``start`` its first non-zero command, ``end`` the next motion's
-    start or MAX_REST_AFTER steps into the rest after it; ``kind`` 'ramp' or 'push'; ``direction`` +1 / -1."""
+    """Steps ``[start, end)`` of one motion: ``start`` its first non-zero command, ``end`` where the next motion's
+    REST_BEFORE readings begin, or MAX_REST_AFTER steps into the rest after it; ``kind`` 'ramp' or 'push';
+    ``direction`` +1 / -1."""
 
     start: int
     end: int
@@ -123,19 +127,7 @@ def identified_model_tree(model_tree: dict, values: dict[str, dict[str, float]])
 
 def force_per_volt(axis: AxisParams) -> float:
     """Stall rack force per DA volt ``G = Kt Ka / (Ra r)`` (N/V)."""
-    return axis.torque_constant_nm_per_a * axis.amplifier_gain / (axis.resistance_ohm * axis.pinion_radius_m)
-
-
-def _effective_mass(axis: AxisParams) -> float:
-    """``M = Am / r^2`` (kg)."""
-    return axis.reflected_inertia / axis.pinion_radius_m ** 2
-
-
-def _effective_damping(axis: AxisParams) -> float:
-    """``B = BM / r^2 + Kt Kv / (Ra r^2)`` (N s/m): the slide's, the bearing's and the back-EMF's damping."""
-    r2 = axis.pinion_radius_m ** 2
-    return (axis.reflected_damping / r2
-            + axis.torque_constant_nm_per_a * axis.back_emf_constant_v_s_per_rad / (axis.resistance_ohm * r2))
+    return SlideModel.from_axis(axis).force_per_volt
 
 
 def equivalent_values(plant_axis: AxisParams, model_axis: AxisParams) -> dict[str, float]:
@@ -145,13 +137,11 @@ def equivalent_values(plant_axis: AxisParams, model_axis: AxisParams) -> dict[st
     values agree. Keys: ``moving_mass_kg``, ``viscous_friction_n_s_per_m``, ``static_friction_n``,
     ``coulomb_friction_n``.
     """
-    scale = force_per_volt(model_axis) / force_per_volt(plant_axis)
-    r2 = model_axis.pinion_radius_m ** 2
-    mass = (scale * _effective_mass(plant_axis) * r2 - model_axis.rotor_inertia_kg_m2
-            - model_axis.pinion_inertia_kg_m2) / r2
-    b = (scale * _effective_damping(plant_axis) - model_axis.bearing_damping_n_m_s_per_rad / r2
-         - model_axis.torque_constant_nm_per_a * model_axis.back_emf_constant_v_s_per_rad
-         / (model_axis.resistance_ohm * r2))
+    plant, model = SlideModel.from_axis(plant_axis), SlideModel.from_axis(model_axis)
+    scale = model.force_per_volt / plant.force_per_volt
+    # M = m + (J_rotor + J_pinion) / r^2 and B = b + (the rest of the damping): m and b shift M and B one for one
+    mass = model_axis.moving_mass_kg + scale * plant.mass_kg - model.mass_kg
+    b = model_axis.viscous_friction_n_s_per_m + scale * plant.damping_n_s_per_m - model.damping_n_s_per_m
     return {"moving_mass_kg": mass, "viscous_friction_n_s_per_m": b,
             "static_friction_n": scale * plant_axis.static_friction_n,
             "coulomb_friction_n": scale * plant_axis.coulomb_friction_n}
@@ -177,7 +167,8 @@ def find_motions(voltages: np.ndarray) -> list[Motion]:
         run_end = start
         while run_end < end and nonzero[run_end]:
             run_end += 1
-        end = min(end, run_end + MAX_REST_AFTER)
+        # the rest after it, up to the readings that start the next motion (they are that one's rest before)
+        end = min(end - REST_BEFORE if n + 1 < len(starts) else end, run_end + MAX_REST_AFTER)
         run = u[start:run_end]
         s = 1 if run[0] > 0 else -1
         steps = np.diff(np.abs(run))
@@ -323,10 +314,9 @@ def _first_guess(u: np.ndarray, y: np.ndarray, pushes: list[Motion], model_axis:
     if len(rows) < 20:
         return fallback
     (big_m, big_b, fc_pos, fc_neg), *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
-    r2 = model_axis.pinion_radius_m ** 2
-    mass = big_m - (model_axis.rotor_inertia_kg_m2 + model_axis.pinion_inertia_kg_m2) / r2
-    b = big_b - _effective_damping(replace(model_axis, viscous_friction_n_s_per_m=0.0))
-    guess = np.array([mass, b, fc_pos, -fc_neg])
+    mass = model_axis.moving_mass_kg + big_m - SlideModel.from_axis(model_axis).mass_kg
+    b = big_b - SlideModel.from_axis(replace(model_axis, viscous_friction_n_s_per_m=0.0)).damping_n_s_per_m
+    guess = np.array([mass, b, fc_pos, fc_neg])
     ok = np.isfinite(guess) & (guess > 0.1 * fallback) & (guess < 10.0 * fallback)
     return np.where(ok, guess, fallback)
 

@@ -183,7 +183,7 @@ class AxisController(ABC):
                 cmd = self._compute(x_hat, meas)
             except (ValueError, ArithmeticError, np.linalg.LinAlgError) as exc:
                 # the step must still end with a safe, observer-consistent command
-                self._reset_law()
+                self._on_fault()
                 cmd = LawCommand(0.0, Mode.FAULT, f"law {self.law} failed: {exc}; 0 V")
         u_req = float(cmd.voltage)
         mode, message = cmd.mode, cmd.message

@@ -138,7 +138,8 @@ class ExcitationRun:
 
     ``voltages`` (N,) the command of step k (V, held over ``[t_k, t_k+1)``); ``measured`` (N,) the sensor reading
     at ``t_k`` (m); ``positions`` (N,) the true position (m); ``modes`` (N,) the controller's mode (int);
-    ``controller`` the programme (its breakaway voltages, ``done``, ``failed``).
+    ``messages`` (N,) its message per step; ``controller`` the programme (its breakaway voltages, ``done``,
+    ``failed``).
     """
 
     axis: str
@@ -146,31 +147,37 @@ class ExcitationRun:
     measured: np.ndarray
     positions: np.ndarray
     modes: np.ndarray
+    messages: list[str]
     controller: AxisController
 
 
 def simulate_excitation(params: MachineParams, axis: str = "x", *, plant_params: MachineParams | None = None,
-                        saturation_v: float = 2.5, sensor: str = "lvdt", seed: int = 0) -> ExcitationRun:
-    """Run law ``identify`` on ``axis`` from mid-travel, the other axis at 0 V, until it is done or has failed.
+                        saturation_v: float = 2.5, sensor: str = "lvdt", seed: int = 0,
+                        start_m: float | None = None) -> ExcitationRun:
+    """Run law ``identify`` on ``axis`` around mid-travel, the other axis at 0 V, until it is done or has failed.
 
     ``params`` is the model the programme knows (its sensor, its travel); ``plant_params`` the simulated table
-    (default ``params``).
+    (default ``params``); ``start_m`` where the axis starts (default mid-travel, the manoeuvre's centre).
     """
     if axis not in ("x", "y"):
         raise ValueError(f"axis must be 'x' or 'y', got {axis!r}")
     plant = with_sensor(plant_params if plant_params is not None else params, sensor)
     model_axis = params.axes[axis]
     centre = 0.5 * sum(model_axis.working_range_m)
-    machine = Machine(plant, seed)
+    start = {"x": 0.5 * sum(plant.axes["x"].working_range_m), "y": 0.5 * sum(plant.axes["y"].working_range_m)}
+    if start_m is not None:
+        start[axis] = float(start_m)
+    machine = Machine(plant, seed, initial_position_m=(start["x"], start["y"]))
     ctrl = make_controller("identify", model_axis, params.sample_period_s, saturation_v,
                            **sensor_options(plant, plant.sensors.kind))
     ctrl.set_reference(centre)
-    volts, meas, pos, modes = [], [], [], []
+    volts, meas, pos, modes, messages = [], [], [], [], []
     for _ in range(MAX_STEPS + 10):
         s = machine.sample()
         y_meas = s.x_measured if axis == "x" else s.y_measured
         out = ctrl.update(y_meas)
         modes.append(int(out.mode))
+        messages.append(out.message)
         volts.append(out.voltage_applied)
         meas.append(y_meas)
         pos.append(s.x_position if axis == "x" else s.y_position)
@@ -181,4 +188,5 @@ def simulate_excitation(params: MachineParams, axis: str = "x", *, plant_params:
         else:
             machine.step(0.0, out.voltage_applied)
     return ExcitationRun(axis=axis, voltages=np.asarray(volts), measured=np.asarray(meas),
-                         positions=np.asarray(pos), modes=np.asarray(modes, dtype=int), controller=ctrl)
+                         positions=np.asarray(pos), modes=np.asarray(modes, dtype=int), messages=messages,
+                         controller=ctrl)

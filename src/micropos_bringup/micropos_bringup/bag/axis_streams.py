@@ -2,12 +2,14 @@
 
 ``/table/<axis>/command`` (``voltage``, held by the plant over step ``step``) and ``/table/<axis>/feedback``
 (``position``, the sensor reading at step ``step``), joined on the step, with the law and mode the controller
-reported on ``/table/<axis>/controller_state`` at each step it published one. What an identification needs, and
-all that a real installation has of its table. Pure Python: no rclpy.
+reported on ``/table/<axis>/controller_state`` at each step it published one, and what the plant said on
+/diagnostics about this axis' commands (a command it did not apply as sent: missing, dropped, not finite). What an
+identification needs, and all that a real installation has of its table. Pure Python: no rclpy.
 """
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,13 +20,24 @@ from .reader import BagError, BagReader, MessageDecoder
 @dataclass(frozen=True)
 class AxisStreams:
     """``steps`` (N,) int64, the steps that have both a command and a reading, in order; ``voltages`` (N,) V;
-    ``measured`` (N,) m; ``states`` a list of ``(step, law, mode, message)`` as the controller published them."""
+    ``measured`` (N,) m; ``states`` a list of ``(step, law, mode, message)`` as the controller published them;
+    ``plant_reports`` ``(step or None, text)`` of each plant status on a command of this axis it did not apply as
+    sent (the step the message names)."""
 
     axis: str
     steps: np.ndarray
     voltages: np.ndarray
     measured: np.ndarray
     states: list[tuple[int, str, int, str]]
+    plant_reports: list[tuple[int | None, str]]
+
+
+#: the message types of the three topics
+TYPES = {"command": "micropos_msgs/msg/AxisCommand", "feedback": "micropos_msgs/msg/AxisFeedback",
+         "state": "micropos_msgs/msg/ControllerState"}
+#: plant statuses that say a command was not applied as sent ("plant: command missing: x", ...)
+NOT_APPLIED = ("command missing", "command dropped", "non-finite command")
+_STEP = re.compile(r"\bstep (\d+)")
 
 
 def read_axis_streams(path, axis: str) -> AxisStreams:
@@ -32,24 +45,39 @@ def read_axis_streams(path, axis: str) -> AxisStreams:
     topics = {"command": f"/table/{axis}/command", "feedback": f"/table/{axis}/feedback",
               "state": f"/table/{axis}/controller_state"}
     with BagReader(path) as reader:
-        names = {t.name for t in reader.topics}
-        missing = [t for key, t in topics.items() if key != "state" and t not in names]
+        kinds = {t.name: t.type for t in reader.topics}
+        missing = [t for key, t in topics.items() if key != "state" and t not in kinds]
         if missing:
             raise BagError(f"{path}: the bag has no {' and no '.join(missing)}: it did not record axis {axis}'s "
                            "loop")
+        for key, topic in topics.items():
+            if topic in kinds and kinds[topic] != TYPES[key]:
+                raise BagError(f"{path}: {topic} carries {kinds[topic]}, not {TYPES[key]}: not a micropos loop")
         decoder = MessageDecoder(reader.topics)
         commands: dict[int, float] = {}
         readings: dict[int, float] = {}
         states = []
-        wanted = [t for t in topics.values() if t in names]
+        reports: list[tuple[int | None, str]] = []
+        wanted = [t for t in topics.values() if t in kinds]
+        if kinds.get("/diagnostics") == "diagnostic_msgs/msg/DiagnosticArray":
+            wanted.append("/diagnostics")
         for m in reader.messages(wanted):
             msg = decoder.decode(m)
             if m.topic == topics["command"]:
                 commands[int(msg.step)] = float(msg.voltage)
             elif m.topic == topics["feedback"]:
                 readings[int(msg.step)] = float(msg.position)
+            elif m.topic == "/diagnostics":
+                for st in msg.status:
+                    text = f"{st.name}: {st.message}"
+                    level = st.level if isinstance(st.level, int) else ord(st.level)
+                    if (str(st.name).startswith("plant: ") and any(k in st.name for k in NOT_APPLIED)
+                            and level != 0 and f"axis {axis}" in st.message):
+                        found = _STEP.search(st.message)
+                        reports.append((int(found.group(1)) if found else None, text))
             else:
                 states.append((int(msg.step), str(msg.law), int(msg.mode), str(msg.message)))
     steps = np.array(sorted(set(commands) & set(readings)), dtype=np.int64)
     return AxisStreams(axis=axis, steps=steps, voltages=np.array([commands[int(k)] for k in steps]),
-                       measured=np.array([readings[int(k)] for k in steps]), states=sorted(states))
+                       measured=np.array([readings[int(k)] for k in steps]), states=sorted(states),
+                       plant_reports=reports)

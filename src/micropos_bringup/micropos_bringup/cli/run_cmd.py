@@ -337,11 +337,12 @@ def run_identify_cmd(args) -> int:
     bag = Path(args.bag) if args.bag else run_dir / "bag"
 
     def job():
+        from micropos_bringup.bag.reader import BagError
+        from micropos_bringup.jobs.graph_job import JobError
+
         try:
             return run_identify(req, run_dir, bag, _say(args), external=external)
-        except IdentificationError as exc:
-            from micropos_bringup.jobs.graph_job import JobError
-
+        except (IdentificationError, BagError) as exc:
             raise JobError(f"the recorded manoeuvre could not be fitted: {exc}") from exc
 
     summary = _execute(name, job, run_dir)

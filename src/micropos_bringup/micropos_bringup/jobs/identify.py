@@ -154,7 +154,7 @@ def identify_bag(bag, model, axes=("x", "y")) -> dict:
 
     Returns ``{"axes": {axis: {NAME: {"value", "ci95"}}}, "held_fixed": [names], "held_fixed_values": {axis:
     {name: value}}, "fit_rms_m", "fit_rms_by_axis_m", "samples"}``. Raises BagError (unreadable bag) or
-    IdentificationError (no manoeuvre, cut short, lost samples).
+    IdentificationError (no manoeuvre, cut short or failed, lost samples, commands the plant did not apply).
     """
     from micropos_bringup.bag.axis_streams import read_axis_streams
     from micropos_control.identification import HELD_FIXED, IdentificationError, identify_axis
@@ -169,6 +169,10 @@ def identify_bag(bag, model, axes=("x", "y")) -> dict:
         if len(steps) != expected:
             raise IdentificationError(f"axis {a}: the bag lost {expected - len(steps)} of the {expected} steps of "
                                       "the manoeuvre (commands or readings): refit a complete recording")
+        not_applied = [text for step, text in streams.plant_reports if step is None or first <= step <= last]
+        if not_applied:
+            raise IdentificationError(f"axis {a}: the plant did not apply every recorded command as sent during the "
+                                      f"manoeuvre ({not_applied[0]}): the bag's commands are not what the table got")
         results[a] = identify_axis(a, streams.voltages[sel], streams.measured[sel], model.axes[a],
                                    model.sample_period_s)
     total = sum(r.samples for r in results.values())
