@@ -319,3 +319,31 @@ def test_sensor_noise_selects_the_observer():
         sensor_options(PARAMS, "laser")
     with pytest.raises(ValueError, match="observer"):
         make_controller("deadbeat", AXIS, T, 2.5, observer="luenberger")
+
+
+# a slide that breaks away at 95 % of the saturation (a drawn plant like seed 1's y axis): fs 2.22 N, fc/fs 0.73
+NEAR_SATURATION = dataclasses.replace(AXIS, static_friction_n=2.22, coulomb_friction_n=1.62, moving_mass_kg=2.5)
+
+
+def test_a_pulse_profile_travels_as_its_constant_pulse_and_grows_with_its_later_periods():
+    from micropos_control.friction_comp import SlideModel
+
+    slide = SlideModel.from_axis(NEAR_SATURATION)
+    for u, n in ((2.5, 1), (2.5, 3), (-2.45, 2), (2.4, 4)):
+        assert slide.profile_travel([u] * n, T) == pytest.approx(slide.pulse_travel(u, n * T), rel=1e-12)
+    travels = [slide.profile_travel([2.45, s, s], T) for s in np.linspace(0.0, 2.45, 12)]
+    assert np.all(np.diff(travels) >= 0.0) and travels[0] == pytest.approx(slide.pulse_travel(2.45, T))
+    # one period already moves it more than the 0.1 um goal; two periods four times as far
+    assert slide.pulse_travel(2.45, T) > 1.3e-7 and slide.pulse_travel(2.45, 2 * T) > 4e-7
+
+
+@pytest.mark.parametrize("move_m", [3e-7, 1e-6, 1e-5])
+def test_a_slide_breaking_away_near_the_saturation_is_held_within_the_goal(move_m):
+    """The least pulse goes past the band: the law lowers the periods after the first, or goes the least pulse
+    beyond the set-point and comes back with it, instead of hunting between pulses that all go too far."""
+    ctrl = make_controller("deadbeat", NEAR_SATURATION, T, 2.5)
+    plant = StictionPlant(NEAR_SATURATION, 0.002)
+    ctrl.set_reference(0.002 + move_m)
+    volts, pos, modes, _ = run_closed_loop(ctrl, plant, 1500)
+    assert abs(pos[-1] - (0.002 + move_m)) <= 1e-7
+    assert np.all(volts[-300:] == 0.0) and np.ptp(pos[-300:]) == 0.0          # at rest, no hunting

@@ -263,9 +263,14 @@ class DeadbeatLaw(AxisController):
 
     @property
     def breakaway_voltage(self) -> float:
-        """Least |u| (V) of a breakaway: (1 + margin) x learned scale x the model's fs-equivalent, at most U."""
-        return min(self.saturation_v,
-                   (1.0 + self.breakaway_margin) * self.breakaway_scale * self.friction.breakaway_voltage)
+        """Least |u| (V) of a breakaway: (1 + margin) x learned scale x the model's fs-equivalent; where that passes
+        the saturation U, halfway from the scaled fs-equivalent to U (the pulses keep a range of amplitudes; one that
+        does not break away raises the scale), and at most U."""
+        base = self.breakaway_scale * self.friction.breakaway_voltage
+        wanted = (1.0 + self.breakaway_margin) * base
+        if wanted > self.saturation_v > base:
+            return 0.5 * (base + self.saturation_v)
+        return min(self.saturation_v, wanted)
 
     # ------------------------------------------------------------------------------------------- the law
     def _stationary(self) -> bool:
@@ -426,21 +431,29 @@ class DeadbeatLaw(AxisController):
             self.breakaway_scale = max(self.breakaway_scale * 0.93, 0.5)
 
     def _start_pulse(self, rest: float, error: float) -> LawCommand | None:
-        """A breakaway pulse from the rest position ``rest`` (m) for the ``error`` (m); None if none reaches it."""
-        pulse = self.slide.design_pulse(error / self.travel_factor, self.breakaway_voltage, self.saturation_v,
-                                        self.sample_period_s, _MAX_PULSE_STEPS)
+        """A breakaway pulse from the rest position ``rest`` (m) for the ``error`` (m); None if none reaches it.
+
+        Where even the smallest move (one period at the breakaway voltage) would go past the band on the far side,
+        the pulse aims that smallest move beyond the set-point instead, and the next pulse, the smallest, comes back
+        onto it: two moves of at least the smallest make any correction.
+        """
+        smallest = abs(self.slide.pulse_travel(self.breakaway_voltage, self.sample_period_s)) * self.travel_factor
+        aim = error + math.copysign(smallest, error) if abs(error) < smallest - self._band else error
+        pulse = self.slide.design_pulse_profile(aim / self.travel_factor, self.breakaway_voltage, self.saturation_v,
+                                                self.sample_period_s, _MAX_PULSE_STEPS)
         if pulse is None:
             return None
         self._pulses += 1
         if self._pulses % _PULSES_PER_WIDENING == 0:
             # the slide does not allow this band (friction unlike the model's): accept a wider one
             self._band = min(1.5 * self._band, max(_MAX_BAND_M, self.hold_band_m))
-        steps, u = pulse
+        u, steps = pulse[0], len(pulse)
         self._pulse_from = rest
-        self._pulse_predicted = self.travel_factor * self.slide.pulse_travel(u, steps * self.sample_period_s)
+        self._pulse_predicted = self.travel_factor * self.slide.profile_travel(pulse, self.sample_period_s)
         self._pulse_was_smallest = steps == 1 and abs(u) <= self.breakaway_voltage * (1.0 + 1e-9)
-        msg = f"breakaway pulse {u:+.3f} V x {steps} for {error * 1e9:+.0f} nm"
-        self._queue = [(u, Mode.BREAKAWAY, msg)] * steps
+        then = f", then {pulse[-1]:+.3f} V" if steps > 1 and pulse[-1] != u else ""
+        msg = f"breakaway pulse {u:+.3f} V x {steps}{then} for {error * 1e9:+.0f} nm"
+        self._queue = [(v, Mode.BREAKAWAY, msg) for v in pulse]
         self._phase = _PULSE
         return self._from_queue()
 

@@ -138,6 +138,64 @@ class SlideModel:
             x2 = tau * v1
         return math.copysign(x1 + x2, voltage)
 
+    def profile_travel(self, voltages, period_s: float) -> float:
+        """Distance (m, signed like ``voltages[0]``) a table at rest travels under ``voltages`` (V, one per period,
+        all of the first one's sign or 0, none above it in size), then 0 V until it sticks.
+
+        Zero if the first cannot break the slide away. Per period of drive ``F = k |u|`` the sliding table follows
+        ``v(t) = v_inf + (v0 - v_inf) e^{-t/tau}``, ``v_inf = (F - fc) / c``; where ``F < fc`` it may stop within the
+        period and then stays stuck (``F < fc <= fs``); the coast after the last period is :meth:`pulse_travel`'s.
+        A constant profile travels as far as :meth:`pulse_travel` of the same length.
+        """
+        if not len(voltages) or self.force_per_volt * abs(voltages[0]) <= self.static_n or period_s <= 0.0:
+            return 0.0
+        c, tau = self.damping_n_s_per_m, self.mass_kg / self.damping_n_s_per_m
+        decay = -math.expm1(-period_s / tau)
+        v = x = 0.0
+        for u in voltages:
+            v_inf = (self.force_per_volt * abs(u) - self.coulomb_n) / c
+            if v <= 0.0 and self.force_per_volt * abs(u) <= self.static_n and x > 0.0:
+                continue                                        # stuck again, and this drive cannot break it away
+            v_end = v_inf + (v - v_inf) * (1.0 - decay)
+            if v_end < 0.0:                                     # it stops within the period
+                t_s = tau * math.log((v - v_inf) / -v_inf)
+                x += v_inf * t_s + (v - v_inf) * tau * -math.expm1(-t_s / tau)
+                v = 0.0
+                continue
+            x += v_inf * period_s + (v - v_inf) * tau * decay
+            v = v_end
+        if v > 0.0:
+            if self.coulomb_n > 0.0:
+                x += tau * v - self.coulomb_n * tau * math.log1p(c * v / self.coulomb_n) / c
+            else:
+                x += tau * v
+        return math.copysign(x, voltages[0])
+
+    def design_pulse_profile(self, distance_m: float, u_min: float, u_max: float, sample_period_s: float,
+                             max_steps: int = 4) -> list[float] | None:
+        """The voltages (V, one per period) of a breakaway pulse that moves a table at rest by ``distance_m`` (m).
+
+        :meth:`design_pulse`'s pulse; where its amplitude is held at ``u_min`` and still goes too far (a breakaway
+        voltage near the saturation leaves no amplitude to spare, and one more period doubles the travel), the
+        periods after the first are lowered to the voltage, found by bisection on ``[0, u_min]``, that reaches the
+        distance. None if ``max_steps`` periods at ``u_max`` fall short.
+        """
+        pulse = self.design_pulse(distance_m, u_min, u_max, sample_period_s, max_steps)
+        if pulse is None:
+            return None
+        steps, u = pulse
+        target = abs(distance_m)
+        if steps == 1 or abs(self.pulse_travel(u, steps * sample_period_s)) <= target * (1.0 + 1e-9):
+            return [u] * steps
+        lo, hi = 0.0, abs(u)
+        for _ in range(50):
+            mid = 0.5 * (lo + hi)
+            if abs(self.profile_travel([u] + [math.copysign(mid, u)] * (steps - 1), sample_period_s)) < target:
+                lo = mid
+            else:
+                hi = mid
+        return [u] + [math.copysign(0.5 * (lo + hi), u)] * (steps - 1)
+
     def design_pulse(self, distance_m: float, u_min: float, u_max: float, sample_period_s: float,
                      max_steps: int = 4) -> tuple[int, float] | None:
         """Breakaway pulse (steps, signed voltage) that moves a table at rest by ``distance_m`` (m), then 0 V.
