@@ -41,7 +41,11 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    re-engages.
 4. **BREAKAWAY** (stuck outside the band, within reach of a pulse): a pulse of 1..4 periods sized from fs by the
    reduced slide model (:class:`~micropos_control.friction_comp.SlideModel`: travel = pulse + coast under
-   Coulomb friction), then 0 V and 3. again. What each pulse really moved corrects the next one (a travel factor
+   Coulomb friction), then 0 V and 3. again. Where the breakaway voltage lies near the saturation, the amplitude
+   has no room and one more period multiplies the travel: the periods after the first are then lowered to reach
+   the distance (``SlideModel.design_pulse_profile``). Where even the least pulse (one period at the breakaway
+   voltage) would go past the band on the far side, the pulse aims that least move beyond the set-point, and the
+   next, least pulse comes back onto it. What each pulse really moved corrects the next one (a travel factor
    kappa), a pulse that did not move the table raises the breakaway voltage by 15% (the slide's fs may be larger
    than the model's) and a smallest pulse that went 1.5 times too far lowers it by 7%. After every 4 pulses that
    did not end inside the band it is widened by half (up to 0.5 um): a slide unlike its model is held where it
