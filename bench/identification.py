@@ -45,18 +45,18 @@ def main(argv=None) -> int:
         return 2
     model_tree = yaml.safe_load(default_model_path().read_text())
     model = load_model()
-    plants = [(f"seed {s}", parse_params(draw_plant(model_tree, s)[0], f"seed {s}"))
+    plants = [(f"seed {s}", s, parse_params(draw_plant(model_tree, s)[0], f"seed {s}"))
               for s in range(args.seed, args.seed + args.plants)]
-    plants.append(("held-out table", load_params(HELD_OUT)))
+    plants.append(("held-out table", 0, load_params(HELD_OUT)))
     worst = {k: 0.0 for k in TOLERANCE}
     inside = {k: 0 for k in TOLERANCE}
     axes_fitted = 0
     failures = []
     t_sim = t_fit = 0.0
-    for name, plant in plants:
+    for name, seed, plant in plants:
         for a in ("x", "y"):
             t0 = time.perf_counter()
-            run = simulate_excitation(model, a, plant_params=plant)
+            run = simulate_excitation(model, a, plant_params=plant, seed=seed)   # the sensors' noise: the plant's seed
             t1 = time.perf_counter()
             if not run.controller.done:
                 failures.append({"plant": name, "axis": a, "why": run.controller.failed})
