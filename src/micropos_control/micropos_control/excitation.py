@@ -155,7 +155,7 @@ class ExcitationProgram(AxisController):
                 if self._push_distance < MIN_PUSH_M:
                     return self._fail(f"the slide rests at {self._y0:.6f} m, too near the end of the manoeuvre's "
                                       f"range (centre {self._reference} m +- {self._guard:.4f} m) for a push "
-                                      f"towards {'+' if s > 0 else '-'}x")
+                                      f"towards {'+' if s > 0 else '-'}{self.axis.name}")
         if self._phase in ("ramp+", "ramp-"):
             s = 1 if self._phase == "ramp+" else -1
             if abs(y - self._y0) >= self.detect_m:
@@ -163,8 +163,8 @@ class ExcitationProgram(AxisController):
                 return self._rest_then("ramp-" if s > 0 else "push")
             u = s * RAMP_RATE_V_S * self.sample_period_s * self._phase_k
             if abs(u) > u_sat:
-                return self._fail(f"the slide did not break away towards {'+' if s > 0 else '-'}x at the "
-                                  f"saturation {u_sat} V")
+                side = f"{'+' if s > 0 else '-'}{self.axis.name}"
+                return self._fail(f"the slide did not break away towards {side} at the saturation {u_sat} V")
             return self._command(u, f"identify: ramp {'+' if s > 0 else '-'}")
         fraction, s = self.pushes[self._push]
         label = f"push {s * fraction:+.2f} ({self._push + 1} of {len(self.pushes)})"
