@@ -94,6 +94,10 @@ class _RecordingBag(BagWriter):
         return meta
 
 
+#: sweeps after the stop event, at most, while each still finds messages (each takes up to a topic's depth)
+FINAL_SWEEPS = 100
+
+
 class _TakenByTheRecordingThread(CallbackGroup):
     """The callback group of the recorded subscriptions: no executor runs it (``can_execute`` is always False).
 
@@ -288,9 +292,12 @@ class RecorderNode(Node):
 
     def _sweep_until_stopped(self) -> None:
         """Take what waits on every recorded topic and write it, sweep after sweep; sleep ``POLL_S`` after a sweep
-        that found nothing. After the stop event, exactly one more sweep (each topic up to its depth): what the
-        middleware had received by then is written, however fast publishers go on. When a sweep finds nothing
-        and the open chunk is older than ``chunk_interval_s`` of wall time, the chunk is closed."""
+        that found nothing. After the stop event, sweeps until one finds nothing (at most ``FINAL_SWEEPS``): the
+        backlog the middleware holds is written, however far behind the recording was (one sweep takes at most a
+        topic's depth, and a recorder a second behind a 1 kHz stream lost its last messages: found by an
+        identification run whose bag ended 155 steps early), while publishers that go on cannot keep it forever.
+        When a sweep finds nothing and the open chunk is older than ``chunk_interval_s`` of wall time, the chunk is
+        closed."""
         period = self.chunk_interval_s
         dirty = False
         last_flush = time.monotonic()
@@ -298,6 +305,10 @@ class RecorderNode(Node):
             stopping = self._stop.is_set()
             taken = self._sweep()
             if stopping:
+                for _ in range(FINAL_SWEEPS):
+                    if not taken:
+                        break
+                    taken = self._sweep()
                 return
             if taken:
                 dirty = True
@@ -405,7 +416,7 @@ class RecorderNode(Node):
         self._closed = True
         if self.bag is None:
             return
-        self._stop.set()  # the recording thread sweeps once more, then ends
+        self._stop.set()  # the recording thread drains the backlog (FINAL_SWEEPS), then ends
         if self._thread is not None:
             self._thread.join()
         lost = self.lost()
