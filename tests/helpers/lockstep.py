@@ -63,7 +63,9 @@ class LockStepDriver:
         # freshly started plant's step 0 lost under load, the table then one row short)
         assert self.ros.spin_until(lambda: self.truth_sub.get_publisher_count() > 0, 20.0), "no truth publisher"
         before = len(self.truth)
-        future = self.start_client.call_async(self.StartRun.Request(steps=steps))
+        # and the plant's writer must have matched it (matching happens on each side apart: seen, the unpaced run
+        # of test_the_pace_window_... one row short, step 0 sent before the plant had matched this reader)
+        future = self.start_client.call_async(self.StartRun.Request(steps=steps, truth_readers=1))
         # The run may start without the answer reaching us: rmw_fastrtps gives a response up ("failed to send
         # response (timeout): client will not receive response") when the service's reply writer has not matched
         # this client's reader yet, though the request went through. The truth then shows the run going.

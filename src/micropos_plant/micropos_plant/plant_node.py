@@ -146,6 +146,7 @@ class PlantNode(Node):
 
         self.running = False
         self.starting = False        # a run accepted, its first step waiting for the readers to match
+        self.truth_readers = 0       # /plant/truth readers the run's request asked to be matched first
         self.start_wait_since = 0.0
         self.start_timer = None
         self.clock_published = False
@@ -205,6 +206,7 @@ class PlantNode(Node):
             response.accepted, response.message = False, f"a run is already going (step {self.machine.k})"
             return response
         self.end_step = self.machine.k + request.steps if request.steps > 0 else None
+        self.truth_readers = int(request.truth_readers)
         self.running = True
         self.clock_published = False   # every run starts with a /clock, whatever its first step
         self.pending = [None, None]
@@ -223,10 +225,13 @@ class PlantNode(Node):
         return response
 
     def _unmatched_readers(self) -> list[str]:
-        """The streams whose writer has matched fewer readers than the graph shows on its topic ("topic m of n")."""
+        """The streams whose writer has matched fewer readers than the graph shows on its topic, or, for /plant/truth,
+        than the run's request asked for ("topic m of n")."""
         out = []
         for pub in self.stream_pubs:
             shown, matched = self.count_subscribers(pub.topic_name), pub.get_subscription_count()
+            if pub.topic_name == topics.PLANT_TRUTH:
+                shown = max(shown, self.truth_readers)      # the caller's own readers, shown or not yet
             if matched < shown:
                 out.append(f"{pub.topic_name} {matched} of {shown}")
         return out

@@ -201,7 +201,7 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
             raise JobError("the centring node's start service did not appear")
         if on_job is not None:
             on_job(job)
-        job.start_plant(0)
+        job.start_plant(0, truth_readers=1)
         run_t0 = time.monotonic()
         future = client.call_async(Trigger.Request())
         if not job.spin_until(future.done, 10.0) or not future.result().success:

@@ -173,14 +173,16 @@ class GraphJob:
         if not self.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers), timeout_s):
             raise JobError("the graph did not subscribe to the job's publishers in time")
 
-    def start_plant(self, steps: int) -> None:
+    def start_plant(self, steps: int, truth_readers: int = 0) -> None:
+        """Start the plant's run of ``steps`` (0: until stopped); ``truth_readers``: the job's own /plant/truth
+        readers, which the plant waits to have matched before its first step."""
         from micropos_common import topics
         from micropos_msgs.srv import StartRun
 
         client = self.node.create_client(StartRun, topics.START_RUN_SERVICE)
         if not self.spin_until(client.service_is_ready, 20.0):
             raise JobError("the plant's start service did not appear")
-        future = client.call_async(StartRun.Request(steps=steps))
+        future = client.call_async(StartRun.Request(steps=steps, truth_readers=truth_readers))
         if not self.spin_until(future.done, 10.0):
             raise JobError("the plant did not answer the start request")
         if not future.result().accepted:

@@ -117,7 +117,7 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
             if not pub.wait_for_all_acked(timeout=_duration(5.0)):
                 raise JobError("the controllers did not acknowledge their set-points")
         t_start = time.monotonic()
-        job.start_plant(steps)
+        job.start_plant(steps, truth_readers=1)
         if progress:
             progress(f"moving {req.axis} from {req.from_m * 1e3:g} mm to {req.to_m * 1e3:g} mm with "
                      f"{req.controller} at {req.saturation_v} V ({steps} steps)")
