@@ -86,11 +86,12 @@ class Estimate:
 
 @dataclass(frozen=True)
 class Motion:
-    """Steps ``[start, end)`` of one motion: ``start`` its first non-zero command, ``end`` where the next motion's
-    REST_BEFORE readings begin, or MAX_REST_AFTER steps into the rest after it; ``kind`` 'ramp' or 'push';
-    ``direction`` +1 / -1."""
+    """Steps ``[start, end)`` of one motion: ``start`` its first non-zero command, ``drive_end`` the first zero one
+    after it, ``end`` where the next motion's REST_BEFORE readings begin, or MAX_REST_AFTER steps into the rest
+    after it; ``kind`` 'ramp' or 'push'; ``direction`` +1 / -1."""
 
     start: int
+    drive_end: int
     end: int
     kind: str
     direction: int
@@ -123,11 +124,6 @@ def identified_model_tree(model_tree: dict, values: dict[str, dict[str, float]])
         for key in MODEL_KEYS:
             tree["axes"][a][key] = float(axis_values[key])
     return tree
-
-
-def force_per_volt(axis: AxisParams) -> float:
-    """Stall rack force per DA volt ``G = Kt Ka / (Ra r)`` (N/V)."""
-    return SlideModel.from_axis(axis).force_per_volt
 
 
 def equivalent_values(plant_axis: AxisParams, model_axis: AxisParams) -> dict[str, float]:
@@ -174,13 +170,17 @@ def find_motions(voltages: np.ndarray) -> list[Motion]:
         steps = np.diff(np.abs(run))
         is_ramp = (abs(run[0]) < 0.1 and np.all(np.sign(run) == s) and len(run) > 2
                    and np.allclose(steps, steps[0], rtol=1e-6, atol=1e-12) and steps[0] > 0)
-        motions.append(Motion(start, end, "ramp" if is_ramp else "push", s))
+        motions.append(Motion(start, run_end, end, "ramp" if is_ramp else "push", s))
     return motions
 
 
-def _simulate(axis: AxisParams, sample_period_s: float, start_m: float, voltages: np.ndarray) -> np.ndarray:
-    """Positions (m) at the steps after each command of ``voltages``, from rest at ``start_m`` (current 0)."""
+def _simulate(axis: AxisParams, sample_period_s: float, start_m: float, voltages: np.ndarray,
+              current_a: float = 0.0) -> np.ndarray:
+    """Positions (m) at the steps after each command of ``voltages``, from rest (stuck) at ``start_m`` with the
+    armature current ``current_a`` (A)."""
     a = Axis(axis, sample_period_s, initial_position_m=start_m)
+    if current_a:
+        a.set_state((start_m / axis.pinion_radius_m, 0.0, current_a), 0)
     out = np.empty(len(voltages))
     for k, u in enumerate(voltages):
         a.step(float(u))
@@ -224,10 +224,10 @@ def identify_axis(axis_name: str, voltages, measured, model_axis: AxisParams,
         if ramps[s][0].start < REST_BEFORE:
             raise IdentificationError(f"axis {axis_name}: the data start too late, inside the manoeuvre")
     T = float(sample_period_s)
-    g = force_per_volt(model_axis)
+    g = SlideModel.from_axis(model_axis).force_per_volt
     starts = {m: _start_position(y, m) for m in motions}
     # first guesses: the model's slide; a ramp's static friction from its last command
-    fs = {s: g * abs(_ramp_top(u, ramps[s][0])) for s in (1, -1)}
+    fs = {s: g * abs(u[ramps[s][0].drive_end - 1]) for s in (1, -1)}
     theta0 = _first_guess(u, y, pushes, model_axis, T, min(fs.values()))
     scale = theta0.copy()
 
@@ -296,7 +296,8 @@ def _first_guess(u: np.ndarray, y: np.ndarray, pushes: list[Motion], model_axis:
     of the readings while sliding (away from voltage changes), mapped through the held values; the model's slide
     where the regression is unusable. Only a starting point for the output-error fit."""
     rows, rhs = [], []
-    g = force_per_volt(model_axis)
+    slide = SlideModel.from_axis(model_axis)
+    g = slide.force_per_volt
     for m in pushes:
         for k in range(m.start + 3, m.end - 3):
             if u[k] == 0.0 or np.any(u[k - 2:k + 2] != u[k]):
@@ -314,19 +315,12 @@ def _first_guess(u: np.ndarray, y: np.ndarray, pushes: list[Motion], model_axis:
     if len(rows) < 20:
         return fallback
     (big_m, big_b, fc_pos, fc_neg), *_ = np.linalg.lstsq(np.array(rows), np.array(rhs), rcond=None)
-    mass = model_axis.moving_mass_kg + big_m - SlideModel.from_axis(model_axis).mass_kg
-    b = big_b - SlideModel.from_axis(replace(model_axis, viscous_friction_n_s_per_m=0.0)).damping_n_s_per_m
+    # m and b shift M and B one for one (as in equivalent_values)
+    mass = model_axis.moving_mass_kg + big_m - slide.mass_kg
+    b = model_axis.viscous_friction_n_s_per_m + big_b - slide.damping_n_s_per_m
     guess = np.array([mass, b, fc_pos, fc_neg])
     ok = np.isfinite(guess) & (guess > 0.1 * fallback) & (guess < 10.0 * fallback)
     return np.where(ok, guess, fallback)
-
-
-def _ramp_top(u: np.ndarray, ramp: Motion) -> float:
-    """The last non-zero command of a ramp (V)."""
-    k = ramp.start
-    while k < ramp.end and u[k] != 0.0:
-        k += 1
-    return float(u[k - 1])
 
 
 def _breakaway(ramp: Motion, u: np.ndarray, y: np.ndarray, start_m: float, model_axis: AxisParams, T: float,
@@ -338,21 +332,14 @@ def _breakaway(ramp: Motion, u: np.ndarray, y: np.ndarray, start_m: float, model
     candidates are walked back from the ramp's last step until BREAKAWAY_SEARCH_PAST of them fit worse than the
     best one.
     """
-    top = ramp.start
-    while top < ramp.end and u[top] != 0.0:
-        top += 1
+    top = ramp.drive_end
     rest_sq = np.concatenate([[0.0], np.cumsum((start_m - y[ramp.start + 1:ramp.end]) ** 2)])
-    r = model_axis.pinion_radius_m
     sse: dict[int, float] = {}
     best = None
     for j in range(top - 1, ramp.start, -1):
         fs = g * 0.5 * (abs(u[j - 1]) + abs(u[j]))
-        axis = Axis(_slide(model_axis, mass, b, fs, min(fc, 0.999 * fs)), T, initial_position_m=start_m)
-        axis.set_state((start_m / r, 0.0, model_axis.amplifier_gain * u[j - 1] / model_axis.resistance_ohm), 0)
-        sim = np.empty(ramp.end - 1 - j)
-        for i, volt in enumerate(u[j:ramp.end - 1]):
-            axis.step(float(volt))
-            sim[i] = axis.position
+        sim = _simulate(_slide(model_axis, mass, b, fs, min(fc, 0.999 * fs)), T, start_m, u[j:ramp.end - 1],
+                        model_axis.amplifier_gain * u[j - 1] / model_axis.resistance_ohm)
         sse[j] = float(rest_sq[j - ramp.start] + np.sum((sim - y[j + 1:ramp.end]) ** 2))
         if best is None or sse[j] < sse[best]:
             best = j
