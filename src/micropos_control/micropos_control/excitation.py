@@ -90,7 +90,6 @@ class ExcitationProgram(AxisController):
         self._after_rest = ""
         self._last_u = 0.0
         self.breakaway_voltages = [math.nan, math.nan]
-        self.done = False
         self.failed = ""
 
     def _on_new_reference(self) -> None:
@@ -105,14 +104,10 @@ class ExcitationProgram(AxisController):
         self._phase = "rest"
         self._after_rest = "ramp+"
 
-    def set_reference(self, position_m: float) -> None:
-        """Accept the manoeuvre's centre (m); the whole range ``c +- (push distance + margin)`` must fit."""
-        old = self._reference
-        try:
-            super().set_reference(position_m)
-        except SetpointError:
-            self._reference = old
-            raise
+    @property
+    def done(self) -> bool:
+        """The programme has run to its end (HOLD, 0 V)."""
+        return self._phase == "done"
 
     @property
     def pushes(self) -> list[tuple[float, int]]:
@@ -146,7 +141,6 @@ class ExcitationProgram(AxisController):
             self._y0 = float(np.mean(window))
             self._phase, self._phase_k, self._peak = self._after_rest, 1, 0.0
             if self._phase == "done":
-                self.done = True
                 return LawCommand(0.0, Mode.HOLD, "identify: done")
             if self._phase == "push":
                 s = self.pushes[self._push][1]

@@ -164,8 +164,13 @@ class AxisController(ABC):
         if not lo <= value <= hi:
             raise SetpointError(f"set-point {value} m is outside the working range [{lo}, {hi}] m of axis "
                                 f"{self.axis.name}")
+        old = self._reference
         self._reference = value
-        self._on_new_reference()
+        try:
+            self._on_new_reference()
+        except SetpointError:
+            self._reference = old      # a law that refuses the set-point (its hook raises) keeps the old one too
+            raise
 
     def update(self, measured_position_m: float) -> ControlOutput:
         """One control step for the measurement of this period; returns the voltage to apply and the state."""
@@ -221,7 +226,8 @@ class AxisController(ABC):
         """The law: the voltage request for this step from the estimate (3,) and the measurement (m)."""
 
     def _on_new_reference(self) -> None:
-        """Called after a set-point was accepted (default: nothing to do)."""
+        """Called after a set-point passed the range check (default: nothing to do); a law may still refuse it by
+        raising :class:`SetpointError` before changing its state, and the old set-point is kept."""
         return None
 
     def _on_fault(self) -> None:
