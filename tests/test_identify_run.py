@@ -38,8 +38,8 @@ def test_run_identify_through_the_graph_then_identify_the_bag(tmp_path, capsys):
         assert abs(values[key]["value"] - truth[key]) <= values[key]["ci95"], (key, values[key], truth[key])
     assert summary["fit_rms_m"] < 2e-8
     # the recorded loop: never beyond the saturation; x, without a set-point, held 0 V and did not move
-    y = read_axis_streams(bag, "y")
-    x = read_axis_streams(bag, "x")
+    streams = read_axis_streams(bag)
+    y, x = streams["y"], streams["x"]
     assert np.max(np.abs(y.voltages)) <= 2.5 and np.ptp(y.measured) > 1e-3
     assert np.all(x.voltages == 0.0) and np.ptp(x.measured) < 2e-7      # noise and 10 nm steps: a slip is um
     # the identified model is a model file; `identify BAG` on the same bag says the same

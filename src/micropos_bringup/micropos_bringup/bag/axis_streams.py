@@ -40,44 +40,54 @@ NOT_APPLIED = ("command missing", "command dropped", "non-finite command")
 _STEP = re.compile(r"\bstep (\d+)")
 
 
-def read_axis_streams(path, axis: str) -> AxisStreams:
-    """The axis' streams (module docstring); BagError if the bag lacks its command or feedback topic."""
-    topics = {"command": f"/table/{axis}/command", "feedback": f"/table/{axis}/feedback",
-              "state": f"/table/{axis}/controller_state"}
+def read_axis_streams(path, axes=("x", "y")) -> dict[str, AxisStreams]:
+    """Each of ``axes``' streams (module docstring), in one pass over the bag; BagError if the bag lacks an axis'
+    command or feedback topic, or a loop topic carries another type."""
+    topics = {(a, key): f"/table/{a}/{name}" for a in axes
+              for key, name in (("command", "command"), ("feedback", "feedback"), ("state", "controller_state"))}
+    by_topic = {topic: key for key, topic in topics.items()}
     with BagReader(path) as reader:
         kinds = {t.name: t.type for t in reader.topics}
-        missing = [t for key, t in topics.items() if key != "state" and t not in kinds]
-        if missing:
-            raise BagError(f"{path}: the bag has no {' and no '.join(missing)}: it did not record axis {axis}'s "
-                           "loop")
-        for key, topic in topics.items():
+        for a in axes:
+            missing = [topics[a, key] for key in ("command", "feedback") if topics[a, key] not in kinds]
+            if missing:
+                raise BagError(f"{path}: the bag has no {' and no '.join(missing)}: it did not record axis {a}'s "
+                               "loop")
+        for (_, key), topic in topics.items():
             if topic in kinds and kinds[topic] != TYPES[key]:
                 raise BagError(f"{path}: {topic} carries {kinds[topic]}, not {TYPES[key]}: not a micropos loop")
         decoder = MessageDecoder(reader.topics)
-        commands: dict[int, float] = {}
-        readings: dict[int, float] = {}
-        states = []
-        reports: list[tuple[int | None, str]] = []
+        commands: dict[str, dict[int, float]] = {a: {} for a in axes}
+        readings: dict[str, dict[int, float]] = {a: {} for a in axes}
+        states: dict[str, list] = {a: [] for a in axes}
+        reports: dict[str, list[tuple[int | None, str]]] = {a: [] for a in axes}
         wanted = [t for t in topics.values() if t in kinds]
         if kinds.get("/diagnostics") == "diagnostic_msgs/msg/DiagnosticArray":
             wanted.append("/diagnostics")
         for m in reader.messages(wanted):
             msg = decoder.decode(m)
-            if m.topic == topics["command"]:
-                commands[int(msg.step)] = float(msg.voltage)
-            elif m.topic == topics["feedback"]:
-                readings[int(msg.step)] = float(msg.position)
-            elif m.topic == "/diagnostics":
+            if m.topic == "/diagnostics":
                 for st in msg.status:
-                    text = f"{st.name}: {st.message}"
                     level = st.level if isinstance(st.level, int) else ord(st.level)
-                    if (str(st.name).startswith("plant: ") and any(k in st.name for k in NOT_APPLIED)
-                            and level != 0 and f"axis {axis}" in st.message):
-                        found = _STEP.search(st.message)
-                        reports.append((int(found.group(1)) if found else None, text))
+                    if not (str(st.name).startswith("plant: ") and any(k in st.name for k in NOT_APPLIED)
+                            and level != 0):
+                        continue
+                    for a in axes:
+                        if f"axis {a}" in st.message:
+                            found = _STEP.search(st.message)
+                            reports[a].append((int(found.group(1)) if found else None, f"{st.name}: {st.message}"))
+                continue
+            a, key = by_topic[m.topic]
+            if key == "command":
+                commands[a][int(msg.step)] = float(msg.voltage)
+            elif key == "feedback":
+                readings[a][int(msg.step)] = float(msg.position)
             else:
-                states.append((int(msg.step), str(msg.law), int(msg.mode), str(msg.message)))
-    steps = np.array(sorted(set(commands) & set(readings)), dtype=np.int64)
-    return AxisStreams(axis=axis, steps=steps, voltages=np.array([commands[int(k)] for k in steps]),
-                       measured=np.array([readings[int(k)] for k in steps]), states=sorted(states),
-                       plant_reports=reports)
+                states[a].append((int(msg.step), str(msg.law), int(msg.mode), str(msg.message)))
+    out = {}
+    for a in axes:
+        steps = np.array(sorted(set(commands[a]) & set(readings[a])), dtype=np.int64)
+        out[a] = AxisStreams(axis=a, steps=steps, voltages=np.array([commands[a][int(k)] for k in steps]),
+                             measured=np.array([readings[a][int(k)] for k in steps]), states=sorted(states[a]),
+                             plant_reports=reports[a])
+    return out

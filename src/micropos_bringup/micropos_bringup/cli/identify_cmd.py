@@ -52,9 +52,8 @@ def run(args) -> int:
         print(json.dumps(result))
         return 0
     print(f"{name}: {args.bag}")
-    for line in axis_table(result):
+    for line in axis_table(result, str(model_path)):
         print(line)
-    print(f"  held at the model's values ({model_path}): {', '.join(result['held_fixed'])}")
     if args.out:
         print(f"  identified model: {args.out}")
     return 0

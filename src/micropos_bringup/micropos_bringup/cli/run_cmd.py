@@ -354,7 +354,6 @@ def run_identify_cmd(args) -> int:
     print(f"{name}: done")
     for line in axis_table(summary):
         print(line)
-    print(f"  held at the model's values: {', '.join(summary['held_fixed'])}")
     _print_machine(summary)
     print(f"  identified model: {summary['identified_model']}")
     print(f"  bag: {bag}")

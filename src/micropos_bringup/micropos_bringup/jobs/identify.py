@@ -160,8 +160,9 @@ def identify_bag(bag, model, axes=("x", "y")) -> dict:
     from micropos_control.identification import HELD_FIXED, IdentificationError, identify_axis
 
     results = {}
+    every = read_axis_streams(bag, tuple(axes))
     for a in axes:
-        streams = read_axis_streams(bag, a)
+        streams = every[a]
         first, last = manoeuvre_window(streams)
         sel = (streams.steps >= first) & (streams.steps <= last)
         steps = streams.steps[sel]
@@ -205,8 +206,9 @@ def write_model_file(path: Path, model_tree: dict, result: dict, source: str) ->
     Path(path).write_text(text)
 
 
-def axis_table(result: dict) -> list[str]:
-    """Human lines: each axis' values with their ci95."""
+def axis_table(result: dict, model: str = "") -> list[str]:
+    """Human lines: each axis' values with their ci95, then the values held at the model's (``model``: where they
+    came from, when to be shown)."""
     out = []
     for a, values in result["axes"].items():
         out.append(f"  axis {a} (fit RMS {result['fit_rms_by_axis_m'][a] * 1e9:.2f} nm over "
@@ -214,4 +216,6 @@ def axis_table(result: dict) -> list[str]:
         width = max(len(k) for k in values)
         for name, e in values.items():
             out.append(f"    {name:<{width}}  {e['value']:.6g} +- {e['ci95']:.2g}")
+    where = f" ({model})" if model else ""
+    out.append(f"  held at the model's values{where}: {', '.join(result['held_fixed'])}")
     return out
