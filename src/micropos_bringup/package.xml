@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>micropos_msgs</exec_depend>
   <exec_depend>micropos_common</exec_depend>
+  <exec_depend>micropos_live</exec_depend>
   <exec_depend>micropos_plant</exec_depend>
   <exec_depend>micropos_control</exec_depend>
   <exec_depend>micropos_pickup</exec_depend>

@@ -13,6 +13,9 @@ from pathlib import Path
 from micropos_common import topics
 
 NODE_NAMES = ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring", "recorder")
+#: nodes a job adds on request: ``live`` serves the graph to Foxglove (``--live``); it neither publishes nor
+#: subscribes anything the graph waits for
+OPTIONAL_NODE_NAMES = ("live",)
 #: how far (steps) a paced plant may run ahead of the slowest consumer reporting on /plant/progress; the centring
 #: reports every 10 estimates, so the lag it sees stays below 60 steps (issue 12 asks for at most 100)
 PACE_WINDOW_STEPS = 50
@@ -80,6 +83,7 @@ def graph(nodes: tuple[str, ...] = NODE_NAMES, overrides: dict[str, dict] | None
                         topics.controller_state_topic("y"))),
         "recorder": NodeSpec(
             name="recorder", package="micropos_bringup", executable="recorder_node", params_file="recorder.yaml"),
+        "live": NodeSpec(name="live", package="micropos_live", executable="live_node", params_file="live.yaml"),
     }
     # With a centring node, the plant runs at most PACE_WINDOW_STEPS ahead of the estimates it has taken in (and of
     # any other consumer reporting on /plant/progress, e.g. the job): they are not in the handshake, and would
@@ -107,7 +111,8 @@ def graph(nodes: tuple[str, ...] = NODE_NAMES, overrides: dict[str, dict] | None
         specs["recorder"] = NodeSpec(**{**specs["recorder"].__dict__, "subscribes": recorded})
     unknown = set(nodes) - set(specs)
     if unknown:
-        raise ValueError(f"unknown node(s) {sorted(unknown)}; the graph has {', '.join(NODE_NAMES)}")
+        raise ValueError(f"unknown node(s) {sorted(unknown)}; the graph has "
+                         f"{', '.join(NODE_NAMES + OPTIONAL_NODE_NAMES)}")
     out = []
     for name in nodes:
         spec = specs[name]

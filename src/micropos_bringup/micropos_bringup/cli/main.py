@@ -14,7 +14,7 @@ import sys
 
 # Sub-command modules, in the order --help lists them.
 COMMANDS = ("run_cmd", "node_cmd", "demo_cmd", "design_cmd", "roundness_cmd", "bag_cmd", "identify_cmd",
-            "bench_cmd")
+            "bench_cmd", "live_cmd")
 
 
 #: a number or a comma-separated list of numbers that starts with a minus sign: a value, never an option

@@ -24,13 +24,14 @@ DISCOVERY_VARIABLES = ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_ST
 
 
 def add_parser(sub) -> None:
-    from micropos_bringup.graph import NODE_NAMES
+    from micropos_bringup.graph import NODE_NAMES, OPTIONAL_NODE_NAMES
 
+    names = NODE_NAMES + OPTIONAL_NODE_NAMES
     p = sub.add_parser("node", help="start one node of the graph by hand (another host: docs/MULTI_HOST.md)",
                        description="Start one node of the graph with the graph's parameter file and the given "
                                    "overrides: the exact command line a job's runner uses. A job run with "
                                    "--external-nodes prints the command for each external node.")
-    p.add_argument("name", choices=NODE_NAMES, metavar="NAME", help=f"the node: {', '.join(NODE_NAMES)}")
+    p.add_argument("name", choices=names, metavar="NAME", help=f"the node: {', '.join(names)}")
     p.add_argument("-p", "--param", action="append", default=[], metavar="KEY:=VALUE", dest="params",
                    help="a parameter override, read as rcl reads --ros-args -p (repeatable): true/yes/on/y "
                         "and false/no/off/n are booleans, so quote such a string: -p axis:=\"'y'\"")

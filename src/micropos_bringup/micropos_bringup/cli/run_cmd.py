@@ -13,6 +13,7 @@ import sys
 import time
 from pathlib import Path
 
+from micropos_bringup.cli.live_cmd import add_live_options, live_view
 from micropos_bringup.jobs.machine_files import add_machine_options, machine_choice
 
 
@@ -47,6 +48,7 @@ def add_parser(sub) -> None:
     s.add_argument("--bag", default=None, help="record the run into this bag directory")
     s.add_argument("--out", default=None, help="run folder for logs and plots (default runs/step-<time>)")
     s.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_live_options(s)
     s.set_defaults(func=run_step_cmd)
     c = jobs.add_parser("centring", help="automatic centring through the whole graph")
     c.add_argument("--eccentricity-um", default="300,-200", help="initial part-centre offset X,Y (um)")
@@ -65,6 +67,7 @@ def add_parser(sub) -> None:
     c.add_argument("--external-nodes", default="", metavar="NAME[,NAME]",
                    help="nodes that run on another host (e.g. plant): not started here, waited for on the graph; "
                         "the job prints the 'micropos node' command that starts each (docs/MULTI_HOST.md)")
+    add_live_options(c)
     c.set_defaults(func=run_centring_cmd)
     e = jobs.add_parser("separation", help="multi-orientation error separation: part form vs spindle error",
                         description="For each of N orientations the part is re-oriented, re-centred and one "
@@ -86,6 +89,7 @@ def add_parser(sub) -> None:
     e.add_argument("--out", default=None, help="run folder for logs, profiles and plots "
                                                "(default runs/separation-<time>)")
     e.add_argument("--json", action="store_true", help="print one JSON object on stdout")
+    add_live_options(e)
     e.set_defaults(func=run_separation_cmd)
     i = jobs.add_parser("identify", help="the identification manoeuvre through the graph, recorded and fitted",
                         description="Each axis in turn runs ramps and pushes around mid-travel (law identify: open "
@@ -102,6 +106,7 @@ def add_parser(sub) -> None:
     i.add_argument("--json", action="store_true", help="print one JSON object on stdout")
     i.add_argument("--external-nodes", default="", metavar="NAME[,NAME]",
                    help="nodes that run elsewhere, e.g. plant: a real table's driver (docs/IDENTIFICATION.md)")
+    add_live_options(i)
     i.set_defaults(func=run_identify_cmd)
     p.set_defaults(func=lambda args: (p.print_help(sys.stderr), 2)[1])
 
@@ -170,12 +175,13 @@ def run_step_cmd(args) -> int:
         from micropos_plant.params import load_model
 
         check_request(req, load_model(machine.model_file))
+        live = live_view(args)
     except ValueError as exc:
         print(f"micropos run step: {exc}", file=sys.stderr)
         return 2
     run_dir = default_run_dir("step", args.out)
     bag = Path(args.bag) if args.bag else None
-    summary = _execute("micropos run step", lambda: run_step(req, run_dir, bag, _say(args)), run_dir)
+    summary = _execute("micropos run step", lambda: run_step(req, run_dir, bag, _say(args), live=live), run_dir)
     if summary is None:
         return 1
     if args.json:
@@ -241,23 +247,24 @@ def run_centring_cmd(args) -> int:
     try:
         req = centring_request(args)
         external = parse_external_nodes(args.external_nodes)
+        live = live_view(args)
     except ValueError as exc:
         print(f"micropos run centring: {exc}", file=sys.stderr)
         return 2
     run_dir = default_run_dir("centring", args.out)
     return centring_and_report(req, run_dir, Path(args.bag) if args.bag else None, args.json, "run centring",
-                               external=external)
+                               external=external, live=live)
 
 
 def centring_and_report(req, run_dir: Path, bag: Path | None, as_json: bool, name: str,
-                        external: tuple[str, ...] = ()) -> int:
+                        external: tuple[str, ...] = (), live=None) -> int:
     from micropos_bringup.jobs.centring import run_centring
 
     def progress(text: str) -> None:
         print(f"micropos {name}: {text}", file=sys.stderr if as_json else sys.stdout, flush=True)
 
-    summary = _execute(f"micropos {name}", lambda: run_centring(req, run_dir, bag, progress, external=external),
-                       run_dir)
+    summary = _execute(f"micropos {name}",
+                       lambda: run_centring(req, run_dir, bag, progress, external=external, live=live), run_dir)
     if summary is None:
         return 1
     if as_json:
@@ -286,12 +293,13 @@ def run_separation_cmd(args) -> int:
         req = load_request(args.config, orientations=args.orientations, seed=args.seed, rpm=args.rpm,
                            points=args.points, signal=args.signal, machine_kind=args.machine, tolerance_m=tol,
                            machine=machine_choice(args))
+        live = live_view(args)
     except ValueError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
     run_dir = default_run_dir("separation", args.out)
     bag = Path(args.bag) if args.bag else None
-    summary = _execute(name, lambda: run_separation(req, run_dir, bag, _say(args)), run_dir)
+    summary = _execute(name, lambda: run_separation(req, run_dir, bag, _say(args), live=live), run_dir)
     if summary is None:
         return 1
     if args.json:
@@ -330,6 +338,7 @@ def run_identify_cmd(args) -> int:
                               machine=machine_choice(args))
         check_request(req, load_model(req.machine.model_file))
         external = parse_external_nodes(args.external_nodes, IDENTIFY_NODES, "identify")
+        live = live_view(args)
     except ValueError as exc:
         print(f"{name}: {exc}", file=sys.stderr)
         return 2
@@ -341,7 +350,7 @@ def run_identify_cmd(args) -> int:
         from micropos_bringup.jobs.graph_job import JobError
 
         try:
-            return run_identify(req, run_dir, bag, _say(args), external=external)
+            return run_identify(req, run_dir, bag, _say(args), external=external, live=live)
         except (IdentificationError, BagError) as exc:
             raise JobError(f"the recorded manoeuvre could not be fitted: {exc}") from exc
 

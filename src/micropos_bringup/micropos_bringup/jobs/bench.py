@@ -60,7 +60,9 @@ def _hold_table(job: GraphJob) -> None:
 
 
 def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = True,
-                overrides: dict | None = None) -> dict:
+                overrides: dict | None = None, *, live=None, on_job=None) -> dict:
+    """The measurement of the module docstring; ``live`` (a LiveView) adds the live node, ``on_job(job)`` runs
+    once the graph is up and the table holds, before the warm-up (e.g. a live client connects)."""
     from rosgraph_msgs.msg import Clock
 
     from micropos_bringup.pingpong import measure_pingpong
@@ -69,11 +71,13 @@ def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = Tru
     nodes = ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring")
     bag = Path(run_dir) / "bag" if record else None
     steps: list[int] = []
-    with GraphJob(nodes, overrides or {}, run_dir, bag, progress) as job:
+    with GraphJob(nodes, overrides or {}, run_dir, bag, progress, live=live) as job:
         job.node.create_subscription(Clock, topics.CLOCK, lambda m: steps.append(m.clock.sec * 1000
                                                                                    + m.clock.nanosec // 1_000_000),
                                      qos.CLOCK_QOS)
         _hold_table(job)
+        if on_job is not None:
+            on_job(job)
         job.start_plant(0)
         job.spin_until(lambda: bool(steps) and steps[-1] > 200, 30.0)  # warm-up: 200 steps
         pids = job.runner.pids()

@@ -139,9 +139,10 @@ def centring_overrides(req: CentringRequest, files: MachineFiles | None = None) 
 
 
 def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = None, progress=None, *,
-                 external: tuple[str, ...] = (), on_job=None) -> dict:
+                 external: tuple[str, ...] = (), on_job=None, live=None) -> dict:
     """Centre the part through the graph; ``external`` names nodes of :data:`CENTRING_NODES` run elsewhere;
-    ``on_job(job)`` is called once the graph is up, before the run starts (a benchmark's own subscriptions)."""
+    ``on_job(job)`` is called once the graph is up, before the run starts (a benchmark's own subscriptions);
+    ``live``: a :class:`~micropos_bringup.jobs.graph_job.LiveView` to serve the graph to Foxglove."""
     from diagnostic_msgs.msg import DiagnosticArray
     from std_srvs.srv import Trigger
 
@@ -177,7 +178,7 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
             seen_cycles.add((msg.cycle, msg.state))
             progress(msg.message)
 
-    with GraphJob(nodes, overrides, run_dir, bag_dir, progress, external=tuple(external)) as job:
+    with GraphJob(nodes, overrides, run_dir, bag_dir, progress, external=tuple(external), live=live) as job:
         node = job.node
         # the job collects the 1 kHz streams for its summary and plots: it reports how far it has got, so that the
         # paced plant waits for it rather than its keep-last queues dropping samples on a busy machine

@@ -24,6 +24,7 @@ import re
 import shlex
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 
 from micropos_bringup.cli.session import GraphSession
@@ -34,6 +35,27 @@ from micropos_common.ros_domain import take_domain
 
 class JobError(RuntimeError):
     """The job could not run to its end (a node failed, the plant refused to start, a timeout)."""
+
+
+@dataclass(frozen=True)
+class LiveView:
+    """``--live [PORT] --live-host HOST``: the job's graph served to Foxglove by a ``live`` node (micropos_live).
+
+    ``port`` 0 takes any free port; the job says the URL once the node serves (:attr:`GraphJob.live_url`).
+    """
+
+    port: int = 8765
+    host: str = "127.0.0.1"
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.port, int) or not 0 <= self.port <= 65535:
+            raise ValueError(f"--live {self.port!r}: a TCP port in [0, 65535] (0 = any free port)")
+        if not isinstance(self.host, str) or not self.host.strip() or any(c.isspace() for c in self.host):
+            raise ValueError(f"--live-host {self.host!r}: an address to bind, e.g. 127.0.0.1 or 0.0.0.0")
+
+
+#: how long a job waits for its live node to serve (s)
+LIVE_START_TIMEOUT_S = 20.0
 
 
 def lock_step_overrides(nodes: tuple[str, ...], overrides: dict[str, dict]) -> dict[str, dict]:
@@ -115,14 +137,24 @@ def external_command(spec: NodeSpec) -> str:
 class GraphJob:
     def __init__(self, nodes: tuple[str, ...], overrides: dict[str, dict], run_dir: Path,
                  bag_dir: Path | None = None, progress: Callable[[str], None] | None = None, *,
-                 external: tuple[str, ...] = (), ready_timeout_s: float | None = None):
+                 external: tuple[str, ...] = (), ready_timeout_s: float | None = None,
+                 live: LiveView | None = None):
         nodes = tuple(nodes)
         overrides = {k: dict(v) for k, v in overrides.items()}
+        self.run_dir = Path(run_dir)
+        self.live = live
+        self.live_url: str | None = None
+        self._live_port_file = self.run_dir / "live_port"
+        if live is not None:
+            nodes = (*nodes, "live") if "live" not in nodes else nodes
+            self._live_port_file.unlink(missing_ok=True)
+            # the live node's timers are on the wall clock: it has no use for /clock (one subscription fewer)
+            overrides.setdefault("live", {}).update(host=live.host, port=live.port, use_sim_time=False,
+                                                    port_file=str(self._live_port_file))
         if bag_dir is not None:
             nodes = (*nodes, "recorder") if "recorder" not in nodes else nodes
             overrides.setdefault("recorder", {})["bag_dir"] = str(bag_dir)
         self.specs: list[NodeSpec] = graph(nodes, lock_step_overrides(nodes, overrides))
-        self.run_dir = Path(run_dir)
         self._domain_lock = None
         domain = None
         if not os.environ.get("ROS_DOMAIN_ID") and not external:
@@ -147,6 +179,8 @@ class GraphJob:
             self.runner.start()
             self.session.__enter__()
             self.runner.wait_ready(self.session.node, timeout_s=self.ready_timeout_s, spin=self.session.spin)
+            if self.live is not None:
+                self._wait_live()
         except BaseException:
             self.close()
             raise
@@ -157,6 +191,16 @@ class GraphJob:
         self.progress(f"graph up and matched in {self.ready_s:.1f} s ({here} processes{elsewhere}, "
                       f"ROS domain {self.domain_id}{own})")
         return self
+
+    def _wait_live(self) -> None:
+        """Wait until the live node serves (it writes the port it bound), then say where."""
+        if not self.spin_until(self._live_port_file.exists, LIVE_START_TIMEOUT_S):
+            raise JobError(f"the live view did not start serving within {LIVE_START_TIMEOUT_S:.0f} s "
+                           f"(its log: {self.run_dir / 'logs' / 'live.log'})")
+        port = int(self._live_port_file.read_text().strip())
+        self.live_url = f"ws://{self.live.host}:{port}"
+        self.progress(f"live view on {self.live_url}: in Foxglove, Open connection > Foxglove WebSocket, this "
+                      "URL; layout docs/foxglove_layout.json")
 
     @property
     def node(self):

@@ -55,7 +55,7 @@ IDENTIFY_NODES = ("plant", "deadbeat_x", "deadbeat_y")
 
 
 def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=None, *,
-                 external: tuple[str, ...] = ()) -> dict:
+                 external: tuple[str, ...] = (), live=None) -> dict:
     """The manoeuvre on each axis of ``req``, recorded to ``bag_dir``, then fitted (module docstring).
 
     ``external``: nodes that run elsewhere (a real table's driver in place of ``plant``, docs/IDENTIFICATION.md).
@@ -80,7 +80,8 @@ def run_identify(req: IdentifyRequest, run_dir: Path, bag_dir: Path, progress=No
     def on_diagnostics(arr) -> None:
         law_faults.extend(st.message for st in arr.status if st.name.endswith("law fault") and st.level != b"\x00")
     t_start = time.monotonic()
-    with GraphJob(IDENTIFY_NODES, overrides, run_dir, bag_dir, progress, external=tuple(external)) as job:
+    with GraphJob(IDENTIFY_NODES, overrides, run_dir, bag_dir, progress, external=tuple(external),
+                  live=live) as job:
         node = job.node
         for a in topics.AXES:
             node.create_subscription(ControllerState, topics.controller_state_topic(a),

@@ -457,7 +457,8 @@ def _stamp_s(stamp) -> float:
     return stamp.sec + 1e-9 * stamp.nanosec
 
 
-def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None = None, progress=None) -> dict:
+def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None = None, progress=None, *,
+                   live=None) -> dict:
     """Run the separation on the graph (plant, controllers, estimator, centring; recorder with ``bag_dir``).
 
     Returns the summary (the :func:`evaluate` report, per-orientation records, plots, times). Raises
@@ -500,7 +501,7 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
     profiles: list[np.ndarray] = []
     t0 = time.monotonic()
     last_stamp = 0.0
-    with GraphJob(nodes, overrides, run_dir, bag_dir, say) as job:
+    with GraphJob(nodes, overrides, run_dir, bag_dir, say, live=live) as job:
         node = job.node
         collector = _Collector(req.signal, ProgressReporter(node, consumer="micropos_job_separation"))
         node.create_subscription(CentringStatus, topics.CENTRING_STATUS, status.append, qos.STATUS_QOS)

@@ -57,7 +57,7 @@ def check_request(req: StepRequest, params) -> None:
         raise ValueError(f"--duration-s {req.duration_s} must be in [0.1, 600] s")
 
 
-def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progress=None) -> dict:
+def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progress=None, *, live=None) -> dict:
     from diagnostic_msgs.msg import DiagnosticArray
 
     from micropos_common import qos, topics
@@ -88,7 +88,7 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
             if st.name == compute_name:
                 compute[req.axis] = {kv.key: kv.value for kv in st.values}
 
-    with GraphJob(("plant", "deadbeat_x", "deadbeat_y"), overrides, run_dir, bag_dir, progress) as job:
+    with GraphJob(("plant", "deadbeat_x", "deadbeat_y"), overrides, run_dir, bag_dir, progress, live=live) as job:
         node = job.node
         # the job needs every truth sample: it reports how far it has got, and the paced plant waits for it
         reporter = ProgressReporter(node)
