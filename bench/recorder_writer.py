@@ -19,7 +19,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from micropos_bringup.bag.writer import BagWriter
+from micropos_bag.writer import BagWriter
 
 TOPICS = [f"/bench/t{i}" for i in range(8)]
 

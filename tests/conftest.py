@@ -19,7 +19,8 @@ from pathlib import Path
 import pytest
 
 TOP = Path(__file__).resolve().parent.parent
-_SRC_PACKAGES = ("micropos_common", "micropos_plant", "micropos_control", "micropos_pickup", "micropos_bringup")
+_SRC_PACKAGES = ("micropos_common", "micropos_plant", "micropos_control", "micropos_pickup", "micropos_bag",
+                 "micropos_bringup")
 
 
 # Pure-core modules import from the source tree when the tests run outside the built environment.

@@ -20,8 +20,8 @@ from rosbags.interfaces import Nodetype
 from rosbags.rosbag2 import Reader as RosbagsReader
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from micropos_bringup.bag.schema import message_definition
-from micropos_bringup.bag.writer import BagWriter
+from micropos_bag.schema import message_definition
+from micropos_bag.writer import BagWriter
 from micropos_bringup.cli import bag_cmd
 
 REPO = Path(__file__).resolve().parents[1]

@@ -19,7 +19,7 @@ from rosbags.interfaces import QosDurability, QosHistory, QosLiveliness, QosReli
 from rosbags.rosbag2.metadata import parse_qos
 from ruamel.yaml import YAML
 
-from micropos_bringup.bag.metadata import (
+from micropos_bag.metadata import (
     INFINITE_DURATION_NS,
     QOS_KEYS,
     MetadataError,
@@ -162,7 +162,7 @@ def test_what_rclpy_reports_for_a_live_publisher_converts():
     from rclpy.node import Node
     from std_msgs.msg import String
 
-    from micropos_bringup.bag.metadata import check_type_hash
+    from micropos_bag.metadata import check_type_hash
 
     rclpy.init()
     try:

@@ -24,8 +24,8 @@ from mcap.records import Chunk, Message
 from mcap.stream_reader import StreamReader, breakup_chunk
 from rosbags.rosbag2 import Reader as RosbagsReader
 
-from micropos_bringup.bag.reader import BagReader, NotABagError, TruncatedBagError, repair_bag
-from micropos_bringup.bag.writer import BagWriter
+from micropos_bag.reader import BagReader, NotABagError, TruncatedBagError, repair_bag
+from micropos_bag.writer import BagWriter
 
 T0 = 1_700_000_000_000_000_000
 REPO = Path(__file__).resolve().parents[1]
@@ -136,7 +136,7 @@ def test_a_finished_bag_is_left_alone(intact, tmp_path):
 
 WRITER_CHILD = textwrap.dedent("""
     import signal, sys, time
-    from micropos_bringup.bag.writer import BagWriter
+    from micropos_bag.writer import BagWriter
     stop = []
     signal.signal(signal.SIGTERM, lambda *_: stop.append(1))   # flag only; close from the loop
     w = BagWriter(sys.argv[1], compression="zstd", chunk_size=4096, fsync=True)
@@ -155,7 +155,7 @@ WRITER_CHILD = textwrap.dedent("""
 
 
 def start_writer(bag_dir: Path) -> subprocess.Popen:
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src" / "micropos_bringup"),
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(REPO / "src" / "micropos_bag"),
                                                         os.environ.get("PYTHONPATH", "")]))
     proc = subprocess.Popen([sys.executable, "-c", WRITER_CHILD, str(bag_dir)], stdout=subprocess.PIPE, text=True,
                             env=env)
@@ -193,7 +193,7 @@ def test_sigterm_then_close_leaves_a_finished_bag(tmp_path):
 
 
 def test_repair_refuses_a_bag_that_a_live_writer_holds_and_changes_nothing(tmp_path):
-    from micropos_bringup.bag.reader import BagBeingWrittenError
+    from micropos_bag.reader import BagBeingWrittenError
     from micropos_bringup.cli.main import main as cli_main
 
     bag_dir = tmp_path / "live"

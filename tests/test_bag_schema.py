@@ -16,7 +16,7 @@ from pathlib import Path
 import pytest
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from micropos_bringup.bag.schema import (
+from micropos_bag.schema import (
     SEPARATOR,
     MessageDefinitionError,
     message_definition,

@@ -27,9 +27,9 @@ from rosbags.rosbag2 import Reader as RosbagsReader
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Header, String
 
-from micropos_bringup.bag.metadata import normalize_qos_profile
-from micropos_bringup.bag.schema import message_definition
-from micropos_bringup.bag.writer import BagWriteError, BagWriter, UnknownTopicError
+from micropos_bag.metadata import normalize_qos_profile
+from micropos_bag.schema import message_definition
+from micropos_bag.writer import BagWriteError, BagWriter, UnknownTopicError
 
 SHARE = Path(sys.prefix) / "share"
 T0 = 1_700_000_000_000_000_000

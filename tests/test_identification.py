@@ -251,8 +251,8 @@ def write_manoeuvre_bag(bag_dir: Path, runs: dict, *, law: str = "identify", dro
     from rosbags.typesys import get_types_from_msg
     from test_bag_cmd import OUR_MSGS, build, make_store, stamp
 
-    from micropos_bringup.bag.schema import message_definition
-    from micropos_bringup.bag.writer import BagWriter
+    from micropos_bag.schema import message_definition
+    from micropos_bag.writer import BagWriter
 
     store = make_store()     # our message types, the axis' three among them
     diag = "diagnostic_msgs/msg/DiagnosticArray"

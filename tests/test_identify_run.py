@@ -21,7 +21,7 @@ TOLERANCE = {"moving_mass_kg": 0.02, "viscous_friction_n_s_per_m": 0.02, "static
 
 
 def test_run_identify_through_the_graph_then_identify_the_bag(tmp_path, capsys):
-    from micropos_bringup.bag.axis_streams import read_axis_streams
+    from micropos_bag.axis_streams import read_axis_streams
     from micropos_bringup.cli import identify_cmd
     from micropos_bringup.jobs.identify import IdentifyRequest, run_identify
     from micropos_control.identification import equivalent_values

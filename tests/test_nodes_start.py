@@ -15,7 +15,7 @@ NODES = [
     ("micropos_control", "deadbeat_node", "deadbeat", "saturation_v:=9.0", "saturation_v"),
     ("micropos_pickup", "pickup_estimator_node", "pickup_estimator", "preset:=magic", "preset"),
     ("micropos_pickup", "centring_node", "centring", "tolerance_m:=5.0", "tolerance_m"),
-    ("micropos_bringup", "recorder_node", "recorder", "compression:=rar", "compression"),
+    ("micropos_bag", "recorder_node", "recorder", "compression:=rar", "compression"),
 ]
 
 

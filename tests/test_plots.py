@@ -22,7 +22,7 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from micropos_bringup.bag import plot as bag_plot  # noqa: E402
+from micropos_bag import plot as bag_plot  # noqa: E402
 from micropos_bringup.jobs import centring as jc  # noqa: E402
 from micropos_bringup.jobs import separation as js  # noqa: E402
 
@@ -304,8 +304,8 @@ def test_plot_bag_reads_a_real_bag_and_writes_its_figures(tmp_path):
     from rosbags.interfaces import Nodetype
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    from micropos_bringup.bag.schema import message_definition
-    from micropos_bringup.bag.writer import BagWriter
+    from micropos_bag.schema import message_definition
+    from micropos_bag.writer import BagWriter
 
     msgs = {"micropos_msgs": Path(__file__).resolve().parents[1] / "src" / "micropos_msgs"}
     type_name = "micropos_msgs/msg/CentringStatus"

@@ -30,7 +30,7 @@ NODES = [
     ("micropos_control", "deadbeat_node"),
     ("micropos_pickup", "pickup_estimator_node"),
     ("micropos_pickup", "centring_node"),
-    ("micropos_bringup", "recorder_node"),
+    ("micropos_bag", "recorder_node"),
 ]
 SIGNALS_PER_NODE = 30
 #: signals are sent at instants uniform in [0, START_WINDOW_S] after spawn (a node here takes 1-3 s to be up)

@@ -100,7 +100,7 @@ def _record_lock_step_run(ros, launch_node, bag_dir: Path, extra_args=(), kill_a
     reference.header.frame_id = "x"
     latched.publish(reference)  # before the recorder exists: only a transient-local subscription gets it
     plant = launch_node("micropos_plant", "plant_node")
-    recorder = launch_node("micropos_bringup", "recorder_node", "-p", f"bag_dir:={bag_dir}", *extra_args)
+    recorder = launch_node("micropos_bag", "recorder_node", "-p", f"bag_dir:={bag_dir}", *extra_args)
     driver = LockStepDriver(ros)
     witness = Witness(ros, watched)
     _wait_recorder_subscribed(ros, probe, [*watched, topics.reference_topic("x"), topics.DIAGNOSTICS])
@@ -223,7 +223,7 @@ def test_lock_step_run_is_recorded_message_for_message(ros, launch_node, tmp_pat
 def test_sigkill_mid_run_then_repair_recovers_a_prefix_of_every_topic(ros, launch_node, tmp_path):
     from rosbags.rosbag2 import Reader as RosbagsReader
 
-    from micropos_bringup.bag import repair_bag
+    from micropos_bag import repair_bag
     from micropos_common import topics
 
     bag_dir = tmp_path / "killed"
@@ -263,7 +263,7 @@ def test_lost_messages_are_counted_reported_and_written_down(ros, launch_node, t
     statuses: list = []
     node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda m: statuses.extend(m.status),
                              qos.DIAGNOSTICS_QOS)
-    recorder = launch_node("micropos_bringup", "recorder_node", "-p", f"bag_dir:={bag_dir}",
+    recorder = launch_node("micropos_bag", "recorder_node", "-p", f"bag_dir:={bag_dir}",
                            "-p", "topics:=['/burst']", "-p", "queue_depth:=1")
     pub.publish(String(data="warm-up"))  # the recorder's first message of this publisher: its baseline
     assert ros.spin_until(lambda: pub.get_subscription_count() > 0, 20.0), recorder.output()
@@ -308,7 +308,7 @@ def test_lost_messages_are_counted_reported_and_written_down(ros, launch_node, t
     (("-p", "chunk_interval_s:=0.0"), "chunk_interval_s"),
 ])
 def test_bad_parameters_are_refused_by_name(launch_node, tmp_path, args, what):
-    proc = launch_node("micropos_bringup", "recorder_node", "-p", f"bag_dir:={tmp_path / 'b'}", *args)
+    proc = launch_node("micropos_bag", "recorder_node", "-p", f"bag_dir:={tmp_path / 'b'}", *args)
     assert proc.proc.wait(timeout=20) == 2, proc.output()
     out = proc.output()
     assert "refused to start" in out and what in out, out
@@ -319,7 +319,7 @@ def test_an_existing_bag_is_not_overwritten(launch_node, tmp_path):
     bag_dir = tmp_path / "old"
     bag_dir.mkdir()
     (bag_dir / "old_0.mcap").write_bytes(b"precious")
-    proc = launch_node("micropos_bringup", "recorder_node", "-p", f"bag_dir:={bag_dir}")
+    proc = launch_node("micropos_bag", "recorder_node", "-p", f"bag_dir:={bag_dir}")
     assert proc.proc.wait(timeout=20) == 2, proc.output()
     assert "bag_dir" in proc.output() and "not empty" in proc.output()
     assert (bag_dir / "old_0.mcap").read_bytes() == b"precious"

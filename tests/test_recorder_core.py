@@ -1,4 +1,4 @@
-"""The recorder's bookkeeping (micropos_bringup.recording): topic choice, QoS choice, CDR stamps, sim time, losses.
+"""The recorder's bookkeeping (micropos_bag.recording): topic choice, QoS choice, CDR stamps, sim time, losses.
 
 Oracles: rmw's own QoS compatibility check (rclpy.qos.qos_check_compatible), rclpy's CDR serializer and a
 hand-packed big-endian buffer for the stamps, and a brute-force replay of publishers for the loss account.
@@ -12,7 +12,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from micropos_bringup.recording import (
+from micropos_bag.recording import (
     HIDDEN_BY_DEFAULT,
     SIM_STAMP_LEAD_NS,
     LossCounter,

@@ -13,7 +13,7 @@ pytestmark = requires_ros
 def _write_bag(path, profile, steps_per_rev=720, revolutions=2.5, topic="/pickup/estimate"):
     from rclpy.serialization import serialize_message
 
-    from micropos_bringup.bag.writer import BagWriter
+    from micropos_bag.writer import BagWriter
     from micropos_msgs.msg import PickupEstimate, PickupSample
 
     cls = PickupEstimate if topic == "/pickup/estimate" else PickupSample
@@ -46,7 +46,7 @@ def test_a_bag_without_a_pickup_topic_is_refused(tmp_path, capsys):
     from rclpy.serialization import serialize_message
     from std_msgs.msg import Float64
 
-    from micropos_bringup.bag.writer import BagWriter
+    from micropos_bag.writer import BagWriter
     from micropos_bringup.cli.main import main
 
     with BagWriter(tmp_path / "bag") as w:

@@ -11,7 +11,8 @@ from pathlib import Path
 import pytest
 from conftest import TOP, requires_ros
 
-PY_PACKAGES = ("micropos_common", "micropos_plant", "micropos_control", "micropos_pickup", "micropos_bringup")
+PY_PACKAGES = ("micropos_common", "micropos_plant", "micropos_control", "micropos_pickup", "micropos_bag",
+               "micropos_bringup")
 # Modules that are ROS glue by design; everything else in a package is its pure core.
 GLUE = ("_node.py", "launch.py")
 GLUE_PACKAGES = ("micropos_common",)
@@ -78,7 +79,7 @@ def test_ament_python_conventions(pkg: str):
 def test_installed_executables_are_where_ros2_run_looks():
     for pkg, exe in (("micropos_plant", "plant_node"), ("micropos_control", "deadbeat_node"),
                      ("micropos_pickup", "pickup_estimator_node"), ("micropos_pickup", "centring_node"),
-                     ("micropos_bringup", "recorder_node")):
+                     ("micropos_bag", "recorder_node")):
         path = TOP / "ros2_ws" / "install" / pkg / "lib" / pkg / exe
         assert path.exists(), path
         assert path.read_text().startswith(f"#!{TOP / '.venv' / 'bin' / 'python'}"), path

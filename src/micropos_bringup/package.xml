@@ -3,7 +3,7 @@
 <package format="3">
   <name>micropos_bringup</name>
   <version>0.1.0</version>
-  <description>The micropos graph: description, parameter files, launch file, runner, MCAP recorder node and the micropos CLI.</description>
+  <description>The micropos graph: description, parameter files, launch file, runner, the jobs and the micropos CLI.</description>
   <maintainer email="maintainers@micropos.dev">micropos maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -13,6 +13,7 @@
   <exec_depend>micropos_plant</exec_depend>
   <exec_depend>micropos_control</exec_depend>
   <exec_depend>micropos_pickup</exec_depend>
+  <exec_depend>micropos_bag</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>

@@ -21,13 +21,12 @@ setup(
     maintainer="micropos maintainers",
     maintainer_email="maintainers@micropos.dev",
     description=(
-        "The micropos graph: description, parameter files, launch file, runner, MCAP recorder node "
-        "and the micropos CLI."
+        "The micropos graph: description, parameter files, launch file, runner, the jobs and the "
+        "micropos CLI."
     ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "recorder_node = micropos_bringup.recorder_node:main",
             "micropos = micropos_bringup.cli.main:main",
         ],
     },

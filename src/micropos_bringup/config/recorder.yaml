@@ -1,4 +1,4 @@
-# Parameters of recorder_node (micropos_bringup).
+# Parameters of recorder_node (micropos_bag).
 recorder:
   ros__parameters:
     bag_dir: ""                # "" = do not record; the runner sets it per run

@@ -79,7 +79,7 @@ def graph(nodes: tuple[str, ...] = NODE_NAMES, overrides: dict[str, dict] | None
             subscribes=(topics.PICKUP_ESTIMATE, topics.controller_state_topic("x"),
                         topics.controller_state_topic("y"))),
         "recorder": NodeSpec(
-            name="recorder", package="micropos_bringup", executable="recorder_node", params_file="recorder.yaml"),
+            name="recorder", package="micropos_bag", executable="recorder_node", params_file="recorder.yaml"),
     }
     # With a centring node, the plant runs at most PACE_WINDOW_STEPS ahead of the estimates it has taken in (and of
     # any other consumer reporting on /plant/progress, e.g. the job): they are not in the handshake, and would

@@ -2,7 +2,7 @@
 
 * ``bag info BAG [--json]``: topics, types, message counts, duration, rates, compression. JSON keys include
   ``duration_s``, ``message_count`` and ``topics`` (a list of ``name``, ``type``, ``count``, ``rate_hz``).
-* ``bag plot BAG [--out DIR] [--saturation-v V] [--json]``: PNG figures (see micropos_bringup.bag.plot).
+* ``bag plot BAG [--out DIR] [--saturation-v V] [--json]``: PNG figures (see micropos_bag.plot).
 * ``bag export BAG --topic T [--csv FILE]``: one topic's messages as CSV columns (``log_time_ns``,
   ``publish_time_ns``, then every field, nested ones dotted, arrays as ``name[i]``); stdout without --csv.
 * ``bag repair BAG [--out DIR] [--json]``: rewrite a bag whose recorder was killed (no footer) as a finished
@@ -66,7 +66,7 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
 
 def run(args) -> int:
     """Run the verb in ``args.bag_command``; returns the exit status (errors go to stderr, status 2)."""
-    from micropos_bringup.bag.reader import BagError
+    from micropos_bag.reader import BagError
 
     handlers = {"info": _info, "plot": _plot, "export": _export, "repair": _repair}
     handler = handlers.get(getattr(args, "bag_command", None))
@@ -88,7 +88,7 @@ def run(args) -> int:
 
 def bag_info(path: str) -> dict:
     """The facts ``bag info`` prints, as a JSON-ready dict."""
-    from micropos_bringup.bag.reader import BagReader
+    from micropos_bag.reader import BagReader
 
     with BagReader(path) as reader:
         duration_s = reader.duration_ns * 1e-9
@@ -154,7 +154,7 @@ def _info(args) -> int:
 
 
 def _plot(args) -> int:
-    from micropos_bringup.bag.plot import plot_bag
+    from micropos_bag.plot import plot_bag
 
     if args.saturation_v is not None and not (math.isfinite(args.saturation_v) and args.saturation_v > 0):
         print(f"micropos bag plot: error: --saturation-v must be a positive voltage, got {args.saturation_v}",
@@ -174,7 +174,7 @@ def _plot(args) -> int:
 
 def export_rows(path: str, topic: str) -> tuple[list[str], list[dict]]:
     """(columns, rows) of one topic: ``log_time_ns``, ``publish_time_ns``, then the flattened fields."""
-    from micropos_bringup.bag.reader import BagReader, MessageDecoder, flatten
+    from micropos_bag.reader import BagReader, MessageDecoder, flatten
 
     with BagReader(path) as reader:
         info = reader.topic(topic)
@@ -216,7 +216,7 @@ def _export(args) -> int:
 
 
 def _repair(args) -> int:
-    from micropos_bringup.bag.reader import repair_bag
+    from micropos_bag.reader import repair_bag
 
     report = repair_bag(args.bag, args.out)
     result = {"bag": str(report.bag_dir), "file": str(report.mcap_path), "was_intact": report.was_intact,

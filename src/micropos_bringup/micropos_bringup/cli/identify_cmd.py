@@ -28,7 +28,7 @@ def add_parser(sub) -> None:
 def run(args) -> int:
     import yaml
 
-    from micropos_bringup.bag.reader import BagError
+    from micropos_bag.reader import BagError
     from micropos_bringup.jobs.config_files import read_mapping
     from micropos_bringup.jobs.identify import axis_table, identify_bag, write_model_file
     from micropos_plant.params import default_model_path, parse_file_tree

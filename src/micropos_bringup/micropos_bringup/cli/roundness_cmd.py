@@ -158,8 +158,8 @@ def run(args) -> int:
     try:
         source = Path(args.profile)
         if source.is_dir() or source.suffix == ".mcap":
-            from micropos_bringup.bag.reader import BagError
-            from micropos_bringup.bag.revolution import bag_revolution
+            from micropos_bag.reader import BagError
+            from micropos_bag.revolution import bag_revolution
             from micropos_plant.params import load_params
 
             try:

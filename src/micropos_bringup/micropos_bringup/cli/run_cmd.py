@@ -337,7 +337,7 @@ def run_identify_cmd(args) -> int:
     bag = Path(args.bag) if args.bag else run_dir / "bag"
 
     def job():
-        from micropos_bringup.bag.reader import BagError
+        from micropos_bag.reader import BagError
         from micropos_bringup.jobs.graph_job import JobError
 
         try:

@@ -303,7 +303,7 @@ def plot_centring(s: _Streams, out_dir: Path, per_revolution: int) -> list[Path]
 
 def centring_figures(s: _Streams, per_revolution: int) -> list[tuple[str, object]]:
     """``[(file name, matplotlib Figure)]`` of :func:`plot_centring`, for the streams there are data for."""
-    from micropos_bringup.bag.plot import eccentricity_figure, eccentricity_per_cycle
+    from micropos_bag.plot import eccentricity_figure, eccentricity_per_cycle
 
     out = []
     tolerance = next((m.tolerance for m in s.status if m.tolerance > 0), None)

@@ -6,7 +6,7 @@ set-point; the programme runs its ramps and pushes, open loop, never beyond the 
 the next axis. An axis without a set-point commands 0 V and its slide stays stuck. The job then fits the bag it
 wrote, exactly as ``./micropos identify BAG`` would.
 
-``identify_bag``: the axes' commands and readings from the bag (:mod:`micropos_bringup.bag.axis_streams`), over
+``identify_bag``: the axes' commands and readings from the bag (:mod:`micropos_bag.axis_streams`), over
 the steps where the controller ran the law ``identify``, fitted by :func:`micropos_control.identification.
 identify_axis` with the model's motor and drive values held fixed. A bag without the manoeuvre, or with it cut
 short or with lost samples, is refused with the reason (:class:`~micropos_control.identification.
@@ -156,7 +156,7 @@ def identify_bag(bag, model, axes=("x", "y")) -> dict:
     {name: value}}, "fit_rms_m", "fit_rms_by_axis_m", "samples"}``. Raises BagError (unreadable bag) or
     IdentificationError (no manoeuvre, cut short or failed, lost samples, commands the plant did not apply).
     """
-    from micropos_bringup.bag.axis_streams import read_axis_streams
+    from micropos_bag.axis_streams import read_axis_streams
     from micropos_control.identification import HELD_FIXED, IdentificationError, identify_axis
 
     results = {}

@@ -58,9 +58,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from micropos_bringup.bag import BagWriteError, BagWriter
-from micropos_bringup.bag.metadata import parse_qos_profiles
-from micropos_bringup.recording import (
+from micropos_bag import BagWriteError, BagWriter
+from micropos_bag.metadata import parse_qos_profiles
+from micropos_bag.recording import (
     LossCounter,
     RecorderConfigError,
     SimTime,

@@ -49,7 +49,7 @@ from .metadata import (
 from .schema import MessageDefinitionSource, normalize_type_name
 
 PROFILE = "ros2"
-LIBRARY = "micropos_bringup.bag 0.1 (rosbag2 MCAP layout)"
+LIBRARY = "micropos_bag 0.1 (rosbag2 MCAP layout)"
 DEFAULT_CHUNK_SIZE = 1 << 20
 DEFAULT_CHUNK_INTERVAL_NS = 1_000_000_000
 DEFAULT_ROS_DISTRO = "kilted"

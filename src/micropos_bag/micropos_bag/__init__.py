@@ -1,8 +1,11 @@
-"""rosbag2-compatible MCAP bags without rosbag2: the writer, the reader (with truncated-tail repair) and plots.
+"""rosbag2-compatible MCAP bags without rosbag2: the writer, the reader (with truncated-tail repair), plots and
+the recorder node.
 
-``BagWriter`` (writer.py) is what the recorder node calls; ``BagReader``/``repair_bag`` (reader.py) and
-``plot_bag`` (plot.py) back ``micropos bag info|plot|export|repair``. docs/BAGS.md describes the format.
-Importing this package imports no rclpy (and plot.py imports matplotlib only when called).
+``BagWriter`` (writer.py) is what the recorder node (recorder_node.py, the package's one ROS module, around the
+rclpy-free bookkeeping of recording.py) calls; ``BagReader``/``repair_bag`` (reader.py) and ``plot_bag`` (plot.py)
+back ``micropos bag info|plot|export|repair``; axis_streams.py and revolution.py read a run's axes and pick-up
+revolution out of a bag. docs/BAGS.md describes the format. Importing this package imports no rclpy (and
+plot.py imports matplotlib only when called).
 """
 
 from .reader import (
