@@ -6,7 +6,7 @@ controllers, pick-up estimator, centring) until the centring node reports CENTRE
 the seed, the start, the cycles, the true and measured final eccentricity and their difference, the run's speed
 (simulated steps per wall second from the plant's start to the final status) beside the fan-out-2 ping-pong of
 the same executor and QoS measured just before the run (the lock-step ceiling of this machine at that moment,
-micropos_bringup.pingpong) and their ratio, the largest estimator lag the centring saw and its pauses.
+bench/pingpong.py) and their ratio, the largest estimator lag the centring saw and its pauses.
 
     scripts/with-env.sh python bench/centring.py [--runs 8] [--seed 100] [--rpm 30] [--sensor lvdt|potentiometer]
 
@@ -53,9 +53,10 @@ def main(argv=None) -> int:
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
+    from pingpong import measure_pingpong  # bench/pingpong.py, beside this file
+
     from micropos_bringup.jobs.centring import CentringRequest, run_centring
     from micropos_bringup.jobs.machine_files import MachineChoice
-    from micropos_bringup.pingpong import measure_pingpong
     from micropos_common import qos
 
     def pingpong() -> float:

@@ -206,7 +206,7 @@ def _recorder_command(bag_dir: Path, compression: str, queue_depth: int) -> list
 
 def trial(kind: str, rate: float, seconds: float, work: Path, compression: str, queue_depth: int,
           env: dict) -> dict:
-    from micropos_bringup.pingpong import process_cpu_seconds
+    from pingpong import process_cpu_seconds  # bench/pingpong.py, beside this file
 
     tag = f"{kind}_{int(rate)}"
     bag_dir = work / tag

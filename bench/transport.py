@@ -1,6 +1,6 @@
 """The transport study for the lock-step loop: rclpy executors x QoS x payload x fan-out x callback groups.
 
-Every row is one ping-pong between processes (micropos_bringup.pingpong.measure_pingpong): the ping
+Every row is one ping-pong between processes (bench/pingpong.py, measure_pingpong): the ping
 publishes exchange n to each of ``fan_out`` pong processes and waits for all their answers before
 publishing n + 1, like the plant waiting for the x and y commands of step k. Each round measures the
 baseline (SingleThreadedExecutor, reliable, depth 1000, Float64, fan-out 1, default callback group,
@@ -28,11 +28,8 @@ import json
 import statistics
 import sys
 import time
-from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "src" / "micropos_bringup"))
-
-from micropos_bringup.pingpong import PingPongError, measure_pingpong  # noqa: E402
+from pingpong import PingPongError, measure_pingpong  # bench/pingpong.py, beside this file
 
 SAMPLE_PERIOD_S = 1e-3     # the lock-step loop's simulated period: 1000 exchanges/s = real-time factor 1
 

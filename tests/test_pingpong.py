@@ -16,7 +16,10 @@ import time
 
 import numpy as np
 import pytest
-from conftest import requires_ros
+from conftest import TOP, requires_ros
+
+sys.path.insert(0, str(TOP / "bench"))  # the harness lives beside the benchmarks that use it: bench/pingpong.py
+from pingpong import _quantile, measure_pingpong  # noqa: E402
 
 pytestmark = requires_ros
 
@@ -71,8 +74,6 @@ def _assert_nothing_left(r: dict, before: set[int]) -> None:
 
 def test_lockstep_shaped_pingpong_counts_agree_and_leaves_no_process():
     """The plant's shape: AxisFeedback out to two pongs, an AxisCommand back from each, with the nodes' executor."""
-    from micropos_bringup.pingpong import measure_pingpong
-
     before = _children()
     r = measure_pingpong(1.0, executor="single", reliability="reliable", payload="AxisFeedback", fan_out=2,
                          warmup_s=0.2)
@@ -84,7 +85,6 @@ def test_lockstep_shaped_pingpong_counts_agree_and_leaves_no_process():
 def test_events_executor_spinning_inside_the_executor_answers_and_stops():
     """EventsExecutor in the ``spin`` style: with a deadline on every spin it must neither hang nor linger."""
     pytest.importorskip("rclpy.experimental")
-    from micropos_bringup.pingpong import measure_pingpong
 
     before = _children()
     t0 = time.monotonic()
@@ -96,7 +96,7 @@ def test_events_executor_spinning_inside_the_executor_answers_and_stops():
 
 def test_pong_exits_when_its_parent_goes_away():
     """A pong whose stdin closes (its ping died) stops by itself, reporting what it counted."""
-    cmd = [sys.executable, "-m", "micropos_bringup.pingpong", "--role", "pong", "--index", "0",
+    cmd = [sys.executable, str(TOP / "bench" / "pingpong.py"), "--role", "pong", "--index", "0",
            "--prefix", f"/micropos_pingpong/orphan_{os.getpid()}", "--executor", "events", "--spin", "spin"]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env=os.environ.copy())
@@ -129,8 +129,6 @@ def test_pong_exits_when_its_parent_goes_away():
     ({"loss_timeout_s": math.inf}, "loss_timeout_s"),
 ])
 def test_bad_arguments_are_refused_before_any_process_starts(kwargs, name):
-    from micropos_bringup.pingpong import measure_pingpong
-
     before = _children()
     with pytest.raises(ValueError, match=name):
         measure_pingpong(**kwargs)
@@ -138,8 +136,6 @@ def test_bad_arguments_are_refused_before_any_process_starts(kwargs, name):
 
 
 def test_latency_quantiles_match_numpy():
-    from micropos_bringup.pingpong import _quantile
-
     rng = np.random.default_rng(7)
     for n in (1, 2, 7, 1000):
         values = sorted(rng.exponential(4e-4, n).tolist())

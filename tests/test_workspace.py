@@ -17,7 +17,7 @@ PY_PACKAGES = ("micropos_common", "micropos_plant", "micropos_control", "micropo
 GLUE = ("_node.py", "launch.py")
 GLUE_PACKAGES = ("micropos_common",)
 GLUE_DIRS = ("cli", "jobs")
-GLUE_MODULES = ("runner.py", "pingpong.py")
+GLUE_MODULES = ("runner.py",)
 
 
 def _core_modules():

@@ -59,9 +59,14 @@ def _show(d: dict, as_json: bool) -> None:
 
 def run_graph(args) -> int:
     from micropos_bringup.cli.run_cmd import default_run_dir
-    from micropos_bringup.jobs.bench import graph_speed
+    from micropos_bringup.jobs.bench import BenchUnavailable, graph_speed, pingpong_module
 
     if not _check_seconds(args):
+        return 2
+    try:
+        pingpong_module()
+    except BenchUnavailable as exc:
+        print(f"micropos bench graph: {exc}", file=sys.stderr)
         return 2
     d = graph_speed(args.seconds, default_run_dir("bench-graph", args.out), _progress(args), not args.no_record)
     _show(d, args.json)

@@ -16,10 +16,20 @@ steps k-1 and k went out more than 1.5 T apart (``late_periods``: the first 200 
 subscription dropped is no miss, ``received_fraction`` says how many arrived).
 Optionally with a CPU hog pinned to core 0, and with the plant and both controllers under SCHED_FIFO
 (``priority``, micropos_common.realtime).
+
+The ping-pong is bench/pingpong.py, loaded by :func:`pingpong_module` from the repository the CLI runs in
+(``MICROPOS_TOP``, which setup.bash and so the ``micropos`` wrapper set to the repository root). Why there and not
+in this package: it is a benchmark harness that bench/centring.py, transport.py and recorder.py share, not part of
+the graph's wiring, and a benchmark's baseline belongs with the benchmarks; loaded by its path under a name of its
+own, it puts nothing of bench/ on the import path. Without that file (a colcon install elsewhere, without the
+repository) ``bench graph`` refuses before it starts anything (:class:`BenchUnavailable`, exit 2), and ``bench
+realtime``, which needs no ping-pong, still runs. These jobs stay here: they run the graph through
+:class:`~micropos_bringup.jobs.graph_job.GraphJob` like every other job.
 """
 
 from __future__ import annotations
 
+import importlib.util
 import os
 import subprocess
 import sys
@@ -33,12 +43,42 @@ from micropos_bringup.jobs.graph_job import GraphJob
 MID = 0.0025
 
 
-def _cpu_seconds(pid: int) -> float:
-    """CPU seconds of a node process so far; NaN once it is gone."""
-    from micropos_bringup.pingpong import process_cpu_seconds
+PINGPONG_MODULE = "micropos_bench_pingpong"
 
+
+class BenchUnavailable(RuntimeError):
+    """A benchmark that needs the repository's bench/ directory, run where there is none."""
+
+
+def pingpong_module():
+    """bench/pingpong.py of the repository at ``$MICROPOS_TOP``, imported from its path (once per process).
+
+    Raises :class:`BenchUnavailable` naming what is missing when there is no such file.
+    """
+    module = sys.modules.get(PINGPONG_MODULE)
+    if module is not None:
+        return module
+    top = os.environ.get("MICROPOS_TOP")
+    path = Path(top) / "bench" / "pingpong.py" if top else None
+    if path is None or not path.is_file():
+        where = f"{path} does not exist" if path else "MICROPOS_TOP is not set (run through ./micropos)"
+        raise BenchUnavailable(f"the ping-pong harness bench/pingpong.py is part of the source repository, not of "
+                               f"the installed packages: {where}; run it from a checkout of the repository")
+    spec = importlib.util.spec_from_file_location(PINGPONG_MODULE, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[PINGPONG_MODULE] = module   # before it runs: its dataclasses look their module up there
     try:
-        return process_cpu_seconds(pid)
+        spec.loader.exec_module(module)
+    except BaseException:
+        del sys.modules[PINGPONG_MODULE]
+        raise
+    return module
+
+
+def _cpu_seconds(pid: int, pingpong) -> float:
+    """CPU seconds of a node process so far; NaN once it is gone."""
+    try:
+        return pingpong.process_cpu_seconds(pid)
     except OSError:
         return float("nan")
 
@@ -61,9 +101,13 @@ def _hold_table(job: GraphJob) -> None:
 
 def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = True,
                 overrides: dict | None = None) -> dict:
+    """The graph's lock-step speed, then a bare ping-pong's in the same run (module docstring).
+
+    Raises :class:`BenchUnavailable` before anything starts when the ping-pong harness is not there.
+    """
+    pingpong = pingpong_module()
     from rosgraph_msgs.msg import Clock
 
-    from micropos_bringup.pingpong import measure_pingpong
     from micropos_common import qos, topics
 
     nodes = ("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring")
@@ -77,16 +121,16 @@ def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = Tru
         job.start_plant(0)
         job.spin_until(lambda: bool(steps) and steps[-1] > 200, 30.0)  # warm-up: 200 steps
         pids = job.runner.pids()
-        cpu0 = {n: _cpu_seconds(p) for n, p in pids.items()}
+        cpu0 = {n: _cpu_seconds(p, pingpong) for n, p in pids.items()}
         k0, t0 = steps[-1], time.monotonic()
         job.session.spin(seconds)
         k1, t1 = steps[-1], time.monotonic()
-        cpu = {n: 100.0 * (_cpu_seconds(p) - cpu0[n]) / (t1 - t0) for n, p in pids.items()}
+        cpu = {n: 100.0 * (_cpu_seconds(p, pingpong) - cpu0[n]) / (t1 - t0) for n, p in pids.items()}
     steps_per_s = (k1 - k0) / (t1 - t0)
     if progress:
         progress(f"graph: {steps_per_s:.0f} steps/s; now the bare ping-pong")
     executor = os.environ.get("MICROPOS_EXECUTOR", "events")  # the nodes' executor (micropos_common.lifecycle)
-    pp = measure_pingpong(seconds, executor=executor, reliability="reliable", depth=qos.STREAM_DEPTH,
+    pp = pingpong.measure_pingpong(seconds, executor=executor, reliability="reliable", depth=qos.STREAM_DEPTH,
                           payload="AxisFeedback", fan_out=2)
     rtps = pp["round_trips_per_s"]
     return {"seconds": seconds, "steps_per_s": steps_per_s, "real_time_factor": steps_per_s * 1e-3,

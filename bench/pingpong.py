@@ -5,7 +5,7 @@ step k, each controller answers with its command for step k, and only then does 
 Whatever the nodes compute, the loop cannot run faster than the bare exchange. This module
 measures that bare exchange with the same executors and QoS the nodes can use:
 
-* the **pong** role (one process per pong, ``python -m micropos_bringup.pingpong --role pong
+* the **pong** role (one process per pong, ``python bench/pingpong.py --role pong
   --index I --prefix P ...``) subscribes to ``P/ping_I`` and answers every message at once on
   ``P/pong_I``: a controller that does no work;
 * the **ping** role (:func:`measure_pingpong`, in the calling process, on an rclpy Context of its
@@ -38,6 +38,12 @@ the ping waits for that and for its own publishers to match, then runs ``warmup_
 that are not timed, then ``seconds`` of measured ones. It stops at an exchange boundary (nothing in
 flight), then closes each pong's stdin; the pong exits (also if this process dies, as its stdin
 closes) after printing its counts as one JSON line. Every pong is waited for; none is left behind.
+
+Where it lives: in bench/, beside the benchmarks that use it (centring.py, transport.py, recorder.py, which import
+it as ``pingpong`` since a script's own directory is on its path). It is a benchmark harness, not part of the
+graph. ``./micropos bench graph`` compares the graph with it and loads this file from the repository it runs in
+(micropos_bringup.jobs.bench.pingpong_module); the pongs are this file run as a script.
+Run by hand: ``scripts/with-env.sh python bench/pingpong.py --executor events --fan-out 2 --payload AxisFeedback``.
 """
 
 from __future__ import annotations
@@ -54,6 +60,7 @@ import tempfile
 import threading
 import time
 from dataclasses import asdict, dataclass
+from pathlib import Path
 
 EXECUTORS = ("single", "events", "multi")
 RELIABILITIES = ("reliable", "best_effort")
@@ -407,7 +414,7 @@ def _start_pongs(prefix: str, transport: Transport, fan_out: int, env: dict) -> 
     started = []
     for i in range(fan_out):
         err = tempfile.TemporaryFile()  # noqa: SIM115 - closed in _stop_pongs
-        cmd = [sys.executable, "-m", "micropos_bringup.pingpong", "--role", "pong", "--index", str(i),
+        cmd = [sys.executable, str(Path(__file__).resolve()), "--role", "pong", "--index", str(i),
                "--prefix", prefix, *transport.argv()]
         proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=err, env=env,
                                 start_new_session=True)
@@ -605,7 +612,7 @@ def measure_pingpong(seconds: float = 1.0, executor: str = "single", reliability
 
 # -- command line ----------------------------------------------------------------------------------
 def _parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="python -m micropos_bringup.pingpong",
+    ap = argparse.ArgumentParser(prog="python bench/pingpong.py",
                                  description="rclpy ping-pong between processes (the lock-step transport limit)")
     ap.add_argument("--role", choices=("ping", "pong"), default="ping",
                     help="ping: measure (starts the pongs itself) and print JSON; pong: answer pings")
