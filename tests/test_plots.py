@@ -219,6 +219,9 @@ def test_plot_centring_writes_the_three_pngs(tmp_path):
 def test_the_separation_plot_shows_the_separated_and_true_profiles():
     from dataclasses import replace
 
+    from micropos_pickup.orientations import table_orientations
+    from micropos_pickup.revolution_sampling import spindle_angles
+    from micropos_pickup.separation_truth import evaluate
     from micropos_plant.geometry import harmonic_sum
     from micropos_plant.params import load_params
 
@@ -227,13 +230,13 @@ def test_the_separation_plot_shows_the_separated_and_true_profiles():
     base = load_params()
     params = replace(base, part=replace(base.part, form_harmonics=part),
                      spindle=replace(base.spindle, radial_error_harmonics=spindle))
-    psi = js.table_orientations(12)
-    theta = js.spindle_angles(360)
+    psi = table_orientations(12)
+    theta = spindle_angles(360)
     rng = np.random.default_rng(4)
     # rotating stylus: m_n(theta) = f(theta - psi_n) + s(theta), plus noise and an eccentricity
     profiles = np.array([[harmonic_sum(part, t - p) + harmonic_sum(spindle, t) for t in theta] for p in psi])
     profiles += 2e-9 * rng.standard_normal(profiles.shape) + 3e-7 * np.cos(theta - 1.0)
-    report, result, truth = js.evaluate(profiles, psi, params, "rotating-stylus")
+    report, result, truth = evaluate(profiles, psi, params, "rotating-stylus")
     fig = js.separation_figure(result, truth, report)
     assert assert_every_point_visible(fig) == 5 * 360
     part_ax, spin_ax, lost_ax = fig.axes

@@ -6,24 +6,12 @@ of the pick-up signal is measured; the ``N`` profiles go to :func:`micropos_pick
 splits them into the part's form and the spindle's radial error motion. The simulation's truth (the machine
 YAML's harmonics) gives the residuals.
 
-Pure helpers (numpy, no rclpy; SI units, angles in rad, profiles in m):
-
-* :func:`resample_revolution`: samples of one revolution -> ``M`` equally spaced spindle angles
-  ``theta_j = 2 pi j / M``, by bin means. Bin ``j`` holds the samples with angle in
-  ``[theta_j - pi/M, theta_j + pi/M)``; its mean value is placed at its samples' mean angle, and the bin means
-  are interpolated linearly and periodically onto ``theta_j`` (so an uneven number of samples per bin shifts
-  nothing). Averaging over a bin scales harmonic ``k`` by about ``sinc(k / M)``: 1 - 6e-4 at k = 7, M = 360.
-* :func:`pickup_response` and :func:`divide_response`: the profile is read through the stylus arm (and the
-  Kalman filter for ``signal: estimate``), which delays and scales harmonic ``k`` by
-  ``H(k f) = H_arm(k f) H_filter(k f)`` (``f`` the spindle's revolutions per second; the arm's exact discrete
-  model with its one-sample delay, the stationary filter's response): each harmonic of the resampled profile
-  is divided by it, ``X(k) <- X(k) / H(k f)``.
-* :func:`true_profiles`: the truth on the same angles, in separation.py's convention
-  ``m_n(theta) = f(theta - phi_n) + s(theta)``: rotating stylus ``f(theta) = sum a cos(n theta - p)`` of the
-  part's form and ``phi_n = psi_n``; rotating table (the probe reads the part at ``-theta``)
-  ``f(theta) = sum a cos(n theta + p)`` and ``phi_n = -psi_n``; ``s`` is the spindle's error harmonics.
-* :func:`part_pose`: re-orienting turns the part about the table's centring point (as
-  :meth:`micropos_plant.geometry.MachineGeometry.rotate_part`): orientation ``psi``, offset ``Rot(psi) e0``.
+The pure maths it uses lives in micropos_pickup beside the separation it serves (numpy, no rclpy):
+:mod:`~micropos_pickup.revolution_sampling` (one revolution's samples onto ``M`` equal angles),
+:mod:`~micropos_pickup.pickup_response` (the arm's and the filter's response on each harmonic, divided out),
+:mod:`~micropos_pickup.orientations` (the part's orientations on the table and in the separation's sense, its
+pose when turned) and :mod:`~micropos_pickup.separation_truth` (the simulation's true profiles, the residuals
+against them and the goal). This module is the job: the request, the run on the graph, the files and the plots.
 
 The job's defaults live in ``micropos_bringup/config/separation.yaml`` (:func:`load_request`).
 """
@@ -39,18 +27,15 @@ import numpy as np
 
 from micropos_bringup.jobs.config_files import read_mapping
 from micropos_bringup.jobs.machine_files import MachineChoice, MachineFiles, write_machine_files
+from micropos_pickup.orientations import part_pose, table_orientations
+from micropos_pickup.pickup_response import SIGNALS, divide_response, pickup_response
+from micropos_pickup.revolution_sampling import resample_revolution, samples_per_revolution
+from micropos_pickup.separation_truth import evaluate
+from micropos_plant.params import MACHINE_KINDS
 
 STATE_CENTRED, STATE_FAILED = 3, 4
-SIGNALS = ("estimate", "raw")
-MACHINE_KINDS = ("rotating-stylus", "rotating-table")
 SENSORS = ("lvdt", "potentiometer")
 PRESETS = ("realistic", "paper")
-TWO_PI = 2.0 * math.pi
-#: A revolution is refused when its samples leave more than this many bins empty in a row.
-MAX_EMPTY_BINS = 3
-#: Goal of the issue: both residuals at most 1 nm or 5 % of the true profile's RMS, whichever is larger.
-GOAL_FLOOR_M = 1e-9
-GOAL_FRACTION = 0.05
 
 
 def default_config_path() -> Path:
@@ -133,11 +118,6 @@ def _is_num(v) -> bool:
     return isinstance(v, (int, float, np.integer, np.floating)) and not isinstance(v, bool) and math.isfinite(v)
 
 
-def samples_per_revolution(rpm: float, sample_period_s: float) -> float:
-    """``60 / (rpm T)``: pick-up samples in one spindle revolution."""
-    return 60.0 / (rpm * sample_period_s)
-
-
 def check_request(req: SeparationRequest, sample_period_s: float = 1e-3) -> None:
     """Raise ValueError naming the field that is out of range or of the wrong kind."""
     if not _is_int(req.orientations) or not 2 <= req.orientations <= 72:
@@ -205,183 +185,7 @@ def write_machine_files_of_run(req: SeparationRequest, run_dir: Path) -> Machine
     return write_machine_files(req.machine, run_dir, edit=lambda tree, role: machine_tree(req, tree))
 
 
-# ---------------------------------------------------------------------------------- pure data handling
-def spindle_angles(points: int) -> np.ndarray:
-    """``theta_j = 2 pi j / M`` (rad), shape (M,)."""
-    return TWO_PI * np.arange(points) / points
-
-
-def resample_revolution(angles_rad, values_m, points: int, max_empty_bins: int = MAX_EMPTY_BINS) -> np.ndarray:
-    """Samples of one revolution at spindle angles ``angles_rad`` (S,) (any multiple of 2 pi) -> (M,) bin means.
-
-    See the module docstring for the method. Raises ValueError (shapes, non-finite values, fewer points than
-    8, or more than ``max_empty_bins`` consecutive bins without a sample: the revolution is incomplete).
-    """
-    if not _is_int(points) or points < 8:
-        raise ValueError(f"points must be an integer >= 8, got {points!r}")
-    try:
-        a = np.asarray(angles_rad, dtype=float)
-        v = np.asarray(values_m, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise ValueError(f"angles and values must be numbers: {exc}") from None
-    if a.ndim != 1 or v.shape != a.shape:
-        raise ValueError(f"angles_rad and values_m must be 1-D of the same length, got {a.shape} and {v.shape}")
-    if a.size == 0:
-        raise ValueError("no samples to resample")
-    for name, x in (("angles_rad", a), ("values_m", v)):
-        bad = np.flatnonzero(~np.isfinite(x))
-        if bad.size:
-            raise ValueError(f"{name}[{int(bad[0])}] is not finite: {x[bad[0]]}")
-    width = TWO_PI / points
-    wrapped = np.mod(a, TWO_PI)
-    j = np.floor(wrapped / width + 0.5).astype(np.int64) % points
-    offset = np.mod(wrapped - j * width + math.pi, TWO_PI) - math.pi      # in [-width/2, width/2)
-    count = np.bincount(j, minlength=points)
-    occupied = count > 0
-    empty_run = _longest_cyclic_run(~occupied)
-    if empty_run > max_empty_bins:
-        raise ValueError(f"the samples leave {empty_run} consecutive bins of {math.degrees(width):.3g} deg empty "
-                         f"(at most {max_empty_bins} allowed): not a full revolution")
-    mean_v = np.bincount(j, weights=v, minlength=points)[occupied] / count[occupied]
-    mean_a = (np.arange(points)[occupied] * width
-              + np.bincount(j, weights=offset, minlength=points)[occupied] / count[occupied])
-    return np.interp(spindle_angles(points), mean_a, mean_v, period=TWO_PI)
-
-
-def _longest_cyclic_run(mask: np.ndarray) -> int:
-    if mask.all():
-        return int(mask.size)
-    if not mask.any():
-        return 0
-    doubled = np.concatenate([mask, mask]).astype(np.int8)
-    edges = np.diff(np.concatenate([[0], doubled, [0]]))
-    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)
-    return int(min((ends - starts).max(), mask.size))
-
-
-def pickup_response(params, rpm: float, points: int, signal: str = "estimate",
-                    preset: str = "realistic") -> np.ndarray:
-    """``H(k f)`` for ``k = 0 .. M//2`` (complex, (M//2 + 1,)): surface -> the profile the job reads.
-
-    ``f = rpm / 60`` (Hz). ``signal`` "raw": the stylus arm alone (``H_arm``, the arm's exact discrete model
-    including its one-sample delay); "estimate": the arm followed by the stationary Kalman filter of
-    ``preset`` (tuned on ``params`` as the estimator node tunes it). ``H(0) = 1`` (unit static gain).
-    """
-    from micropos_pickup.estimator import steady_state, tuning
-    from micropos_plant.pickup import PickupArm
-
-    if signal not in SIGNALS:
-        raise ValueError(f"signal must be one of {SIGNALS}, got {signal!r}")
-    if not _is_num(rpm) or rpm <= 0.0:
-        raise ValueError(f"rpm must be a finite number > 0, got {rpm!r}")
-    arm = PickupArm(params.pickup, params.sample_period_s)
-    T = params.sample_period_s
-    z = np.exp(2j * math.pi * (rpm / 60.0) * np.arange(points // 2 + 1) * T)          # (K,)
-    eye = np.eye(2)
-    # arm: H (zI - F)^-1 G (micropos_pickup.centring.arm_response, for every k at once)
-    F, G, H = np.asarray(arm.F), np.asarray(arm.G), np.asarray(arm.H)
-    out = (H @ np.linalg.solve(z[:, None, None] * eye - F, np.broadcast_to(G, (z.size, 2, 1))))[:, 0, 0]
-    if signal == "estimate":
-        # stationary filter: e1^T (I - A z^-1)^-1 K, A = (I - K H) Phi (micropos_pickup.estimator.frequency_response
-        # with one Riccati solution for all k)
-        filt = tuning(arm, preset, params)
-        K = steady_state(filt).gain
-        A = (eye - K @ filt.H) @ filt.F
-        out = out * np.linalg.solve(eye - A / z[:, None, None], np.broadcast_to(K, (z.size, 2, 1)))[:, 0, 0]
-    out[0] = 1.0
-    return out
-
-
-def divide_response(profile_m, response) -> np.ndarray:
-    """``irfft(rfft(profile) / response)``: the profile (M,) with the pick-up's response (M//2 + 1,) removed."""
-    p = np.asarray(profile_m, dtype=float)
-    h = np.asarray(response, dtype=complex)
-    if p.ndim != 1 or h.shape != (p.size // 2 + 1,):
-        raise ValueError(f"profile (M,) and response (M//2 + 1,) do not match: {p.shape}, {h.shape}")
-    if not np.all(np.isfinite(p)) or not np.all(np.isfinite(h)) or np.any(np.abs(h) < 1e-6):
-        raise ValueError("profile and response must be finite and the response non-zero")
-    return np.fft.irfft(np.fft.rfft(p) / h, n=p.size)
-
-
-def part_pose(placement_offset_m: tuple[float, float], psi_rad: float) -> tuple[float, float, float]:
-    """``(orientation, offset_x, offset_y)`` of the part turned by ``psi`` about the table's centring point."""
-    c, s = math.cos(psi_rad), math.sin(psi_rad)
-    ox, oy = placement_offset_m
-    return float(psi_rad), c * ox - s * oy, s * ox + c * oy
-
-
-def table_orientations(count: int) -> np.ndarray:
-    """``psi_n = 2 pi n / count`` (rad): the part's orientations on the table."""
-    from micropos_pickup.separation import equally_spaced_orientations
-
-    return equally_spaced_orientations(count)
-
-
-def separation_orientations(psi_rad, machine_kind: str) -> np.ndarray:
-    """The orientations ``phi_n`` in separation.py's sense for table orientations ``psi_n``: ``psi`` (rotating
-    stylus) or ``-psi`` (rotating table, where the probe reads the part at ``-theta``)."""
-    if machine_kind not in MACHINE_KINDS:
-        raise ValueError(f"machine_kind must be one of {MACHINE_KINDS}, got {machine_kind!r}")
-    psi = np.asarray(psi_rad, dtype=float)
-    return -psi if machine_kind == "rotating-table" else psi.copy()
-
-
-def true_profiles(params, points: int, machine_kind: str | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """``(f, s)`` (M,) each at ``theta_j``: the part's form as it lies at orientation 0 and the spindle error.
-
-    In separation.py's convention (module docstring); from ``params.part.form_harmonics`` and
-    ``params.spindle.radial_error_harmonics`` with :func:`micropos_plant.geometry.harmonic_sum`.
-    """
-    from micropos_plant.geometry import harmonic_sum
-
-    kind = params.machine_kind if machine_kind is None else machine_kind
-    if kind not in MACHINE_KINDS:
-        raise ValueError(f"machine_kind must be one of {MACHINE_KINDS}, got {kind!r}")
-    sign = -1.0 if kind == "rotating-table" else 1.0
-    theta = spindle_angles(points)
-    form = np.array([harmonic_sum(params.part.form_harmonics, sign * t) for t in theta])
-    spindle = np.array([harmonic_sum(params.spindle.radial_error_harmonics, t) for t in theta])
-    return form, spindle
-
-
-def _separable_rms(result, profile) -> float:
-    part = np.fft.irfft(np.fft.rfft(profile) * result.separable_mask, n=profile.size)
-    return float(np.sqrt(np.mean(part * part)))
-
-
-def evaluate(profiles, psi_rad, params, machine_kind: str | None = None) -> tuple[dict, object, tuple]:
-    """Separate ``profiles`` (N, M) measured at table orientations ``psi_rad`` (N,) and compare with the truth.
-
-    Returns ``(report, result, (true_part, true_spindle))``: the report has separation.py's keys
-    (:func:`micropos_pickup.separation.separation_report`) plus ``true_part_rms_m``, ``true_spindle_rms_m``
-    (RMS of the truth over the separable harmonics), ``part_goal_m``, ``spindle_goal_m`` (max(1 nm, 5 % of
-    that)), ``goal_met`` and ``lost_harmonics_note``.
-    """
-    from micropos_pickup.separation import separate, separation_report
-
-    kind = params.machine_kind if machine_kind is None else machine_kind
-    p = np.asarray(profiles, dtype=float)
-    if p.ndim != 2:
-        raise ValueError(f"profiles must have shape (N orientations, M angles), got {p.shape}")
-    result = separate(p, separation_orientations(psi_rad, kind))
-    true_part, true_spindle = true_profiles(params, p.shape[1], kind)
-    report = separation_report(result, true_part, true_spindle)
-    part_rms, spin_rms = _separable_rms(result, true_part), _separable_rms(result, true_spindle)
-    report["true_part_rms_m"] = part_rms
-    report["true_spindle_rms_m"] = spin_rms
-    report["part_goal_m"] = max(GOAL_FLOOR_M, GOAL_FRACTION * part_rms)
-    report["spindle_goal_m"] = max(GOAL_FLOOR_M, GOAL_FRACTION * spin_rms)
-    report["goal_met"] = bool(report["part_form_residual_m"] <= report["part_goal_m"]
-                              and report["spindle_error_residual_m"] <= report["spindle_goal_m"])
-    n = p.shape[0]
-    report["lost_harmonics_note"] = (
-        f"harmonics that are multiples of N = {n} (and the Nyquist order M/2 = {p.shape[1] // 2}) cannot be "
-        f"separated with {n} equally spaced orientations: every orientation sees them alike, so the part's and "
-        f"the spindle's share cannot be told apart; they are given to neither output (their combined content "
-        f"has a peak to valley of {report['unseparated_ront_m'] * 1e9:.3g} nm)")
-    return report, result, (true_part, true_spindle)
-
-
+# ---------------------------------------------------------------------------------- for people
 def lost_harmonics_text(lost) -> str:
     """A short list of the lost orders for people: all of them up to 8, else the first few and the last."""
     lost = [int(k) for k in lost]
