@@ -142,3 +142,25 @@ def test_latency_quantiles_match_numpy():
         for q in (0.0, 0.5, 0.99, 1.0):
             assert _quantile(values, q) == pytest.approx(float(np.quantile(values, q)), rel=1e-12, abs=0.0)
     assert math.isnan(_quantile([], 0.5))
+
+
+def test_the_cli_loads_the_harness_from_the_repository_and_refuses_without_one(monkeypatch, tmp_path, capsys):
+    """``./micropos bench graph`` takes bench/pingpong.py from the repository at MICROPOS_TOP; where there is none
+    it refuses with exit 2 before it starts a graph or makes a run folder."""
+    from pathlib import Path
+
+    from micropos_bringup.cli.main import main
+    from micropos_bringup.jobs import bench
+
+    monkeypatch.delitem(sys.modules, bench.PINGPONG_MODULE, raising=False)
+    monkeypatch.setenv("MICROPOS_TOP", str(tmp_path))
+    assert main(["bench", "graph", "--seconds", "1", "--out", str(tmp_path / "run")]) == 2
+    assert "bench/pingpong.py" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+    monkeypatch.delenv("MICROPOS_TOP")
+    with pytest.raises(bench.BenchUnavailable, match="MICROPOS_TOP is not set"):
+        bench.pingpong_module()
+    monkeypatch.setenv("MICROPOS_TOP", str(TOP))
+    module = bench.pingpong_module()
+    assert Path(module.__file__) == TOP / "bench" / "pingpong.py"
+    assert bench.pingpong_module() is module and callable(module.measure_pingpong)
