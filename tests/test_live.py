@@ -55,7 +55,7 @@ def _field_names(definition: str) -> set[str]:
 
 
 def test_layout_file_is_the_generated_one_and_every_path_names_a_field_of_its_topic():
-    from micropos_bringup.bag.schema import message_definition
+    from micropos_bag.schema import message_definition
     from micropos_live.layout import SERIES, X_PATHS, layout_json
 
     text = (TOP / "docs" / "foxglove_layout.json").read_text()
@@ -85,6 +85,7 @@ def test_a_client_watches_the_table_move_decoding_with_the_advertised_schemas(tm
     is the message an rclpy subscriber got for that step, none lost or reordered."""
     from micropos_bringup.jobs.graph_job import GraphJob, LiveView
     from micropos_common import qos, topics
+    from micropos_common.progress import ProgressReporter
     from micropos_live.protocol_client import FoxgloveClient
     from micropos_msgs.msg import AxisFeedback, AxisReference
 
@@ -110,6 +111,16 @@ def test_a_client_watches_the_table_move_decoding_with_the_advertised_schemas(tm
         assert job.spin_until(lambda: job.node.count_subscribers(topics.feedback_topic("x")) >= 3
                               and job.node.count_subscribers(topics.PLANT_TRUTH) >= 1, 20.0)
         got: list = []
+        # the job takes every step in twice (rclpy, the client): it paces the plant by the slower of the two, so
+        # that neither falls a queue behind on a busy machine
+        reporter = ProgressReporter(job.node)
+
+        def report() -> None:
+            client_steps = sum(m.channel.topic == topics.PLANT_TRUTH for m in list(got))
+            if ros_feedback and client_steps:
+                reporter.taken(min(max(ros_feedback), client_steps - 1))
+
+        job.node.create_timer(0.005, report)
         done = threading.Event()
         reader = threading.Thread(target=client.wait_for, args=(done.is_set, 120.0, got.append), daemon=True)
         reader.start()

@@ -16,7 +16,10 @@ import time
 
 import numpy as np
 import pytest
-from conftest import requires_ros
+from conftest import TOP, requires_ros
+
+sys.path.insert(0, str(TOP / "bench"))  # the harness lives beside the benchmarks that use it: bench/pingpong.py
+from pingpong import _quantile, measure_pingpong  # noqa: E402
 
 pytestmark = requires_ros
 
@@ -71,8 +74,6 @@ def _assert_nothing_left(r: dict, before: set[int]) -> None:
 
 def test_lockstep_shaped_pingpong_counts_agree_and_leaves_no_process():
     """The plant's shape: AxisFeedback out to two pongs, an AxisCommand back from each, with the nodes' executor."""
-    from micropos_bringup.pingpong import measure_pingpong
-
     before = _children()
     r = measure_pingpong(1.0, executor="single", reliability="reliable", payload="AxisFeedback", fan_out=2,
                          warmup_s=0.2)
@@ -84,7 +85,6 @@ def test_lockstep_shaped_pingpong_counts_agree_and_leaves_no_process():
 def test_events_executor_spinning_inside_the_executor_answers_and_stops():
     """EventsExecutor in the ``spin`` style: with a deadline on every spin it must neither hang nor linger."""
     pytest.importorskip("rclpy.experimental")
-    from micropos_bringup.pingpong import measure_pingpong
 
     before = _children()
     t0 = time.monotonic()
@@ -96,7 +96,7 @@ def test_events_executor_spinning_inside_the_executor_answers_and_stops():
 
 def test_pong_exits_when_its_parent_goes_away():
     """A pong whose stdin closes (its ping died) stops by itself, reporting what it counted."""
-    cmd = [sys.executable, "-m", "micropos_bringup.pingpong", "--role", "pong", "--index", "0",
+    cmd = [sys.executable, str(TOP / "bench" / "pingpong.py"), "--role", "pong", "--index", "0",
            "--prefix", f"/micropos_pingpong/orphan_{os.getpid()}", "--executor", "events", "--spin", "spin"]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env=os.environ.copy())
@@ -129,8 +129,6 @@ def test_pong_exits_when_its_parent_goes_away():
     ({"loss_timeout_s": math.inf}, "loss_timeout_s"),
 ])
 def test_bad_arguments_are_refused_before_any_process_starts(kwargs, name):
-    from micropos_bringup.pingpong import measure_pingpong
-
     before = _children()
     with pytest.raises(ValueError, match=name):
         measure_pingpong(**kwargs)
@@ -138,11 +136,31 @@ def test_bad_arguments_are_refused_before_any_process_starts(kwargs, name):
 
 
 def test_latency_quantiles_match_numpy():
-    from micropos_bringup.pingpong import _quantile
-
     rng = np.random.default_rng(7)
     for n in (1, 2, 7, 1000):
         values = sorted(rng.exponential(4e-4, n).tolist())
         for q in (0.0, 0.5, 0.99, 1.0):
             assert _quantile(values, q) == pytest.approx(float(np.quantile(values, q)), rel=1e-12, abs=0.0)
     assert math.isnan(_quantile([], 0.5))
+
+
+def test_the_cli_loads_the_harness_from_the_repository_and_refuses_without_one(monkeypatch, tmp_path, capsys):
+    """``./micropos bench graph`` takes bench/pingpong.py from the repository at MICROPOS_TOP; where there is none
+    it refuses with exit 2 before it starts a graph or makes a run folder."""
+    from pathlib import Path
+
+    from micropos_bringup.cli.main import main
+    from micropos_bringup.jobs import bench
+
+    monkeypatch.delitem(sys.modules, bench.PINGPONG_MODULE, raising=False)
+    monkeypatch.setenv("MICROPOS_TOP", str(tmp_path))
+    assert main(["bench", "graph", "--seconds", "1", "--out", str(tmp_path / "run")]) == 2
+    assert "bench/pingpong.py" in capsys.readouterr().err
+    assert not (tmp_path / "run").exists()
+    monkeypatch.delenv("MICROPOS_TOP")
+    with pytest.raises(bench.BenchUnavailable, match="MICROPOS_TOP is not set"):
+        bench.pingpong_module()
+    monkeypatch.setenv("MICROPOS_TOP", str(TOP))
+    module = bench.pingpong_module()
+    assert Path(module.__file__) == TOP / "bench" / "pingpong.py"
+    assert bench.pingpong_module() is module and callable(module.measure_pingpong)

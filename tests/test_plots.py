@@ -22,7 +22,7 @@ import pytest
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from micropos_bringup.bag import plot as bag_plot  # noqa: E402
+from micropos_bag import plot as bag_plot  # noqa: E402
 from micropos_bringup.jobs import centring as jc  # noqa: E402
 from micropos_bringup.jobs import separation as js  # noqa: E402
 
@@ -219,6 +219,9 @@ def test_plot_centring_writes_the_three_pngs(tmp_path):
 def test_the_separation_plot_shows_the_separated_and_true_profiles():
     from dataclasses import replace
 
+    from micropos_pickup.orientations import table_orientations
+    from micropos_pickup.revolution_sampling import spindle_angles
+    from micropos_pickup.separation_truth import evaluate
     from micropos_plant.geometry import harmonic_sum
     from micropos_plant.params import load_params
 
@@ -227,13 +230,13 @@ def test_the_separation_plot_shows_the_separated_and_true_profiles():
     base = load_params()
     params = replace(base, part=replace(base.part, form_harmonics=part),
                      spindle=replace(base.spindle, radial_error_harmonics=spindle))
-    psi = js.table_orientations(12)
-    theta = js.spindle_angles(360)
+    psi = table_orientations(12)
+    theta = spindle_angles(360)
     rng = np.random.default_rng(4)
     # rotating stylus: m_n(theta) = f(theta - psi_n) + s(theta), plus noise and an eccentricity
     profiles = np.array([[harmonic_sum(part, t - p) + harmonic_sum(spindle, t) for t in theta] for p in psi])
     profiles += 2e-9 * rng.standard_normal(profiles.shape) + 3e-7 * np.cos(theta - 1.0)
-    report, result, truth = js.evaluate(profiles, psi, params, "rotating-stylus")
+    report, result, truth = evaluate(profiles, psi, params, "rotating-stylus")
     fig = js.separation_figure(result, truth, report)
     assert assert_every_point_visible(fig) == 5 * 360
     part_ax, spin_ax, lost_ax = fig.axes
@@ -304,8 +307,8 @@ def test_plot_bag_reads_a_real_bag_and_writes_its_figures(tmp_path):
     from rosbags.interfaces import Nodetype
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-    from micropos_bringup.bag.schema import message_definition
-    from micropos_bringup.bag.writer import BagWriter
+    from micropos_bag.schema import message_definition
+    from micropos_bag.writer import BagWriter
 
     msgs = {"micropos_msgs": Path(__file__).resolve().parents[1] / "src" / "micropos_msgs"}
     type_name = "micropos_msgs/msg/CentringStatus"

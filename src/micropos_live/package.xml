@@ -9,7 +9,7 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>micropos_common</exec_depend>
-  <exec_depend>micropos_bringup</exec_depend>
+  <exec_depend>micropos_bag</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
   <exec_depend>foxglove-sdk</exec_depend>
 

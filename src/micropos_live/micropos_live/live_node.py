@@ -3,7 +3,7 @@
 Each topic of the graph (but hidden ones, /rosout and /parameter_events, unless listed in ``topics``) is a
 channel of a foxglove-sdk WebSocket server (its Rust core does the serving): message encoding ``cdr``, schema
 encoding ``ros2msg``, schema name ``pkg/msg/Type`` and schema text the complete message definition a rosbag2
-MCAP file stores (:mod:`micropos_bringup.bag.schema`). The payload of each message is the CDR the publisher
+MCAP file stores (:mod:`micropos_bag.schema`). The payload of each message is the CDR the publisher
 sent, untouched, so Foxglove decodes it with no plugin; its log time is the middleware's reception time (ns).
 
 Subscribe on demand: a channel is advertised as soon as its topic has a publisher, but the node subscribes to
@@ -48,41 +48,24 @@ from pathlib import Path
 import foxglove
 from foxglove.websocket import ServerListener
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from micropos_bringup.bag.metadata import parse_qos_profiles
-from micropos_bringup.bag.schema import MessageDefinitionError, MessageDefinitionSource
-from micropos_bringup.recording import RecorderConfigError, check_topic_names, is_wanted, subscription_qos
+from micropos_bag.metadata import parse_qos_profiles
+from micropos_bag.recording import RecorderConfigError, check_topic_names, is_wanted, subscription_qos
+from micropos_bag.schema import MessageDefinitionError, MessageDefinitionSource
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
+from micropos_common.raw_take import TakenByAThread, never_called, take_waiting
 from micropos_live.watchers import Watchers
 
 IDLE_S = 0.002
 """The serving thread sleeps this long (s) after a sweep that found nothing."""
 _RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
 _DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": DurabilityPolicy.VOLATILE}
-
-
-class _TakenByTheServingThread(CallbackGroup):
-    """The served subscriptions' group: no executor runs it; the serving thread takes their messages."""
-
-    def can_execute(self, entity) -> bool:
-        return False
-
-    def beginning_execution(self, entity) -> bool:
-        return False
-
-    def ending_execution(self, entity) -> None:
-        return None
-
-
-def _never_called(*_args) -> None:
-    """The served subscriptions' callback, which no executor calls."""
 
 
 class _Listener(ServerListener):
@@ -153,7 +136,7 @@ class LiveNode(Node):
         self.definitions = MessageDefinitionSource()
         self.served: dict[str, _Served] = {}
         self.refused: set[str] = set()
-        self._group = _TakenByTheServingThread()
+        self._group = TakenByAThread()
         self._sweep_list: list[_Served] = []
         self._retired: list = []
         self._seen_generation = -1
@@ -226,7 +209,7 @@ class LiveNode(Node):
         changed = False
         for topic in self.served.values():
             if topic.name in wanted and topic.sub is None:
-                topic.sub = self.create_subscription(topic.msg_type, topic.name, _never_called, topic.qos, raw=True,
+                topic.sub = self.create_subscription(topic.msg_type, topic.name, never_called, topic.qos, raw=True,
                                                      callback_group=self._group)
                 changed = True
             elif topic.name not in wanted and topic.sub is not None:
@@ -258,16 +241,9 @@ class LiveNode(Node):
             if sub is None:
                 continue
             try:
-                handle = sub.handle
-                with handle:
-                    take = handle.take_message
-                    for _ in range(topic.depth):
-                        taken = take(topic.msg_type, True)
-                        if taken is None:
-                            break
-                        data, info = taken
-                        count += 1
-                        topic.channel.log(data, log_time=info["received_timestamp"] or time.time_ns())
+                for data, info in take_waiting(sub, topic.msg_type, topic.depth):
+                    count += 1
+                    topic.channel.log(data, log_time=info["received_timestamp"] or time.time_ns())
             except Exception as exc:  # noqa: BLE001 - a handle destroyed at shutdown; counted, said at close
                 self.take_errors += 1
                 self.last_take_error = f"{topic.name}: {type(exc).__name__}: {exc}"

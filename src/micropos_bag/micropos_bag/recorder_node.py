@@ -52,15 +52,14 @@ import threading
 import time
 
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
-from rclpy.callback_groups import CallbackGroup
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
-from micropos_bringup.bag import BagWriteError, BagWriter
-from micropos_bringup.bag.metadata import parse_qos_profiles
-from micropos_bringup.recording import (
+from micropos_bag import BagWriteError, BagWriter
+from micropos_bag.metadata import parse_qos_profiles
+from micropos_bag.recording import (
     LossCounter,
     RecorderConfigError,
     SimTime,
@@ -73,6 +72,7 @@ from micropos_bringup.recording import (
 from micropos_common.diagnostics import ERROR, Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
+from micropos_common.raw_take import TakenByAThread, never_called, take_waiting
 
 POLL_S = 0.002
 """After a sweep that found nothing the recording thread sleeps this long (s): at 1 kHz steps a sweep takes about
@@ -96,32 +96,6 @@ class _RecordingBag(BagWriter):
 
 #: sweeps after the stop event, at most, while each still finds messages (each takes up to a topic's depth)
 FINAL_SWEEPS = 100
-
-
-class _TakenByTheRecordingThread(CallbackGroup):
-    """The callback group of the recorded subscriptions: no executor runs it (``can_execute`` is always False).
-
-    The SingleThreadedExecutor then leaves these subscriptions out of its wait set, and the recording thread
-    takes their messages itself (``take_message``): the executor's cost per wake-up (wait set, task, about 80 us,
-    several times a take) is not paid per message, nor per step. The subscriptions' QoS event handlers, which
-    rclpy puts in the same group, do not run either: letting them run put them in the wait set and took the
-    recorder from 22-25 % to 52-57 % of a core in ``micropos bench graph``. The recorder subscribes with QoS
-    taken from the publishers' offers (``subscription_qos``), so they have nothing to warn about at
-    subscription; a publisher that appears later with an incompatible QoS is not warned about.
-    """
-
-    def can_execute(self, entity) -> bool:
-        return False
-
-    def beginning_execution(self, entity) -> bool:
-        return False
-
-    def ending_execution(self, entity) -> None:
-        return None
-
-
-def _never_called(*_args) -> None:
-    """The recorded subscriptions' callback, which no executor calls (see :class:`_TakenByTheRecordingThread`)."""
 
 
 class _Topic:
@@ -191,7 +165,7 @@ class RecorderNode(Node):
         self.diag = Diagnostics(self, "recorder")
         self.recorded: dict[str, _Topic] = {}
         self._sweep_list: list[_Topic] = []
-        self._recorded_group = _TakenByTheRecordingThread()
+        self._recorded_group = TakenByAThread()
         self.refused: set[str] = set()
         self.losses = LossCounter()
         self.max_backlog_seen = 0
@@ -274,7 +248,7 @@ class RecorderNode(Node):
         topic = _Topic(name, type_name, msg_type, _kind(type_name, msg_type))
         topic.single_publisher = len(infos) <= 1
         topic.depth = q["depth"]
-        topic.sub = self.create_subscription(msg_type, name, _never_called, qos, raw=True,
+        topic.sub = self.create_subscription(msg_type, name, never_called, qos, raw=True,
                                              callback_group=self._recorded_group)
         self.recorded[name] = topic
         self._sweep_list = list(self.recorded.values())
@@ -325,15 +299,7 @@ class RecorderNode(Node):
         for topic in self._sweep_list:
             batch = []
             try:
-                handle = topic.sub.handle
-                with handle:
-                    take = handle.take_message
-                    msg_type = topic.msg_type
-                    for _ in range(topic.depth):
-                        taken = take(msg_type, True)
-                        if taken is None:
-                            break
-                        batch.append(taken)
+                batch = take_waiting(topic.sub, topic.msg_type, topic.depth)
             except Exception as exc:  # noqa: BLE001 - e.g. a handle destroyed at shutdown; counted and reported
                 self.take_errors += 1
                 self.last_take_error = f"{topic.name}: {type(exc).__name__}: {exc}"
