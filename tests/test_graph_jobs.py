@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 from conftest import requires_ros
 
 pytestmark = requires_ros
@@ -58,11 +59,18 @@ def test_step_through_the_graph_meets_the_goals_and_equals_the_pure_simulation(t
     assert math.isclose(summary["settle_time_s"], sim.metrics["settle_time_s"], abs_tol=1e-9)
 
 
-def test_centring_through_the_graph(tmp_path):
+@pytest.fixture(scope="module")
+def recorded_centring(tmp_path_factory):
+    """One centring through the graph, recorded: (summary, bag directory)."""
     from micropos_bringup.jobs.centring import CentringRequest, run_centring
 
+    run_dir = tmp_path_factory.mktemp("centring")
     req = CentringRequest(eccentricity_m=(4e-4, -3e-4), seed=2, rpm=30.0, max_cycles=4)
-    summary = run_centring(req, tmp_path)
+    return run_centring(req, run_dir, run_dir / "bag"), run_dir / "bag"
+
+
+def test_centring_through_the_graph(recorded_centring):
+    summary, _ = recorded_centring
     assert summary["centred"], summary["message"]
     assert summary["cycles"] <= 3
     assert summary["true_final_eccentricity_m"] <= 1e-7
@@ -76,3 +84,79 @@ def test_centring_through_the_graph(tmp_path):
         assert 0.0 < f["law_compute_p50_s"] <= f["law_compute_p99_s"] <= f["law_compute_max_s"]
         assert 0.0 < f["law_compute_cpu_p50_s"] <= f["law_compute_cpu_p99_s"] <= f["law_compute_cpu_max_s"]
     assert summary["law_compute_p99_s"] == max(by_axis[a]["law_compute_p99_s"] for a in ("x", "y"))
+
+
+def _recorded_decisions(bag):
+    """The recorded centring's eccentricity per measured revolution, read with rosbags (not our reader)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.EMPTY)
+    out, seen = [], set()
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic == "/centring/status"]
+        store.register(get_types_from_msg(conns[0].msgdef.data, conns[0].msgtype))
+        for conn, _, raw in reader.messages(connections=conns):
+            st = store.deserialize_cdr(raw, conn.msgtype)
+            key = (st.cycle, st.state, st.message)
+            if st.state in (2, 3, 4, 6) and key not in seen:    # moving, centred, failed, coarse
+                seen.add(key)
+                out.append(st.eccentricity)
+    return out
+
+
+def test_replay_of_the_recorded_centring_agrees_on_its_first_revolution_and_shows_a_changed_estimator(
+        recorded_centring, tmp_path):
+    from micropos_bringup.jobs.replay import run_centring_replay
+
+    summary, bag = recorded_centring
+    recorded = _recorded_decisions(bag)
+    assert len(recorded) == summary["cycles"]
+    same = run_centring_replay(bag, tmp_path / "same")
+    assert same["recorded_first_cycle_eccentricity_m"] == recorded[0]
+    assert abs(same["first_cycle_difference_m"]) <= 1e-9, same["cycles"][0]
+    assert same["node_settings"]["pickup_estimator"]["spindle_rpm"] == 30.0     # as the recording job set it
+    assert [c.get("recorded_eccentricity_m") for c in same["cycles"]] == recorded
+    other = run_centring_replay(bag, tmp_path / "other", {"pickup_estimator": {"preset": "paper"}})
+    assert abs(other["first_cycle_difference_m"]) > 1e-9        # another estimator decides otherwise, and says so
+    assert other["node_settings"]["pickup_estimator"]["preset"] == "paper"
+
+
+def test_replay_refuses_a_bag_of_another_tool(tmp_path):
+    """A bag written by the mcap library, with a topic of its own: exit-2 material, no graph started."""
+    from mcap.writer import Writer
+
+    from micropos_bringup.jobs.replay import ReplayError, run_centring_replay
+
+    (tmp_path / "foreign").mkdir()
+    with open(tmp_path / "foreign" / "foreign.mcap", "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="another tool")
+        sid = w.register_schema("std_msgs/msg/String", "ros2msg", b"string data\n")
+        cid = w.register_channel("/chatter", "cdr", sid)
+        w.add_message(cid, log_time=1, publish_time=1, data=b"\x00\x01\x00\x00\x03\x00\x00\x00hi\x00")
+        w.finish()
+    with pytest.raises(ReplayError, match="/pickup/raw"):
+        run_centring_replay(tmp_path / "foreign", tmp_path / "run")
+
+
+def test_replay_settings_take_the_recorded_parameters_a_moved_model_file_and_the_users_changes(tmp_path):
+    from micropos_bringup.jobs.replay import ReplayError, replay_settings
+
+    run = tmp_path / "run"
+    (run / "bag").mkdir(parents=True)
+    (run / "model.yaml").write_text("# the run folder's model\n")
+    recorded = {"pickup_estimator": {"spindle_rpm": 30.0, "model_file": "/gone/elsewhere/model.yaml"},
+                "centring": {"tolerance_m": 2e-7}, "plant": {"seed": 4}}
+    settings, notes = replay_settings(recorded, run / "bag", {"centring": {"max_cycles": 2}})
+    assert settings["pickup_estimator"] == {"spindle_rpm": 30.0, "model_file": str(run / "model.yaml"),
+                                            "use_sim_time": True}
+    assert settings["centring"] == {"tolerance_m": 2e-7, "max_cycles": 2, "use_sim_time": True}
+    assert set(settings) == {"pickup_estimator", "centring"} and notes == []
+    (run / "model.yaml").unlink()
+    settings, notes = replay_settings(recorded, run / "bag", {})
+    assert "model_file" not in settings["pickup_estimator"] and "gone" in notes[0]
+    settings, notes = replay_settings(None, run / "bag", {})
+    assert settings["centring"] == {"use_sim_time": True} and "defaults" in notes[0]
+    with pytest.raises(ReplayError, match="plant"):
+        replay_settings(recorded, run / "bag", {"plant": {"seed": 1}})

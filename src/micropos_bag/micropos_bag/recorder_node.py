@@ -14,6 +14,8 @@ Parameters (all read-only, declared with their ranges):
   (``micropos bag repair BAG``).
 * ``sim_time`` (bool): store the simulated time (``/clock``, header stamps) of each message; its range lands in
   metadata.yaml's custom_data.
+* ``node_settings`` (string): a JSON object, ``{node name: {parameter: value}}``, that the job started its nodes
+  with; kept verbatim in custom_data as ``micropos_node_settings`` (a replay starts its nodes the same way).
 
 What is written: one channel per topic with the publishers' offered QoS and type hash; each message's CDR
 bytes as received, log time = receive time (the middleware's reception timestamp), publish time = the
@@ -51,18 +53,18 @@ import sys
 import threading
 import time
 
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from micropos_bag import BagWriteError, BagWriter
 from micropos_bag.metadata import parse_qos_profiles
 from micropos_bag.recording import (
+    NODE_SETTINGS_KEY,
     LossCounter,
     RecorderConfigError,
     SimTime,
+    check_node_settings,
     check_topic_names,
     is_wanted,
     mcap_sequence,
@@ -141,11 +143,8 @@ class RecorderNode(Node):
         self.bag_dir = p.string("bag_dir", "", "bag directory to write; empty = do not record", read_only=True)
         self.compression = p.choice("compression", "zstd", ("zstd", "lz4", "none"), "chunk compression",
                                     read_only=True)
-        # ParameterSet has no string-array declaration; this one follows its pattern (descriptor, read-only).
-        requested = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            name="topics", type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description="topics to record; empty = every topic but hidden ones, /rosout and /parameter_events",
-            additional_constraints="absolute topic names")).value
+        requested = p.topic_names(
+            "topics", "topics to record; empty = every topic but hidden ones, /rosout and /parameter_events")
         self.queue_depth = p.int("queue_depth", 1000, 1, 1_000_000, "keep-last depth of each subscription",
                                  read_only=True)
         self.discovery_period_s = p.float("discovery_period_s", 0.5, 0.05, 60.0,
@@ -158,6 +157,8 @@ class RecorderNode(Node):
         fsync = p.bool("fsync", True, "sync each chunk to disk", read_only=True)
         self.record_sim_time = p.bool("sim_time", True, "store the simulated time (/clock, header stamps)",
                                       read_only=True)
+        node_settings = p.string("node_settings", "", "JSON object {node: {parameter: value}} the job started its "
+                                 "nodes with, kept in the bag's custom_data; empty = none", read_only=True)
         try:
             self.requested = check_topic_names(requested)
         except RecorderConfigError as exc:
@@ -185,8 +186,13 @@ class RecorderNode(Node):
             self.get_logger().info("bag_dir is empty: not recording")
             return
         try:
+            custom = {NODE_SETTINGS_KEY: check_node_settings(node_settings)} if node_settings else None
+        except RecorderConfigError as exc:
+            raise StartupError(str(exc)) from exc
+        try:
             self.bag = _RecordingBag(self.bag_dir, compression=self.compression, chunk_size=chunk_size,
-                                     chunk_interval_ns=round(self.chunk_interval_s * 1e9), fsync=fsync)
+                                     chunk_interval_ns=round(self.chunk_interval_s * 1e9), fsync=fsync,
+                                     custom_data=custom)
         except (BagWriteError, OSError) as exc:
             raise StartupError(f"bag_dir: {exc}") from exc
         self.sim = SimTime()

@@ -56,6 +56,24 @@ def check_topic_names(names: Iterable[str] | None) -> tuple[str, ...]:
     return tuple(out)
 
 
+NODE_SETTINGS_KEY = "micropos_node_settings"
+"""The custom_data key of the JSON ``{node: {parameter: value}}`` a job started its nodes with."""
+
+
+def check_node_settings(text: str) -> str:
+    """The ``node_settings`` parameter: a JSON object of objects (node -> parameters), returned unchanged;
+    RecorderConfigError saying what is wrong otherwise."""
+    import json
+
+    try:
+        value = json.loads(text)
+    except ValueError as exc:
+        raise RecorderConfigError(f"node_settings is not JSON: {exc}") from None
+    if not isinstance(value, dict) or not all(isinstance(k, str) and isinstance(v, dict) for k, v in value.items()):
+        raise RecorderConfigError("node_settings must be a JSON object {node name: {parameter: value}}")
+    return text
+
+
 def is_hidden(name: str) -> bool:
     """A hidden ROS name: one of its components starts with ``_`` (e.g. action topics ``.../_action/...``)."""
     return any(part.startswith("_") for part in name.split("/") if part)

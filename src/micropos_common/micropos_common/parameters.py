@@ -18,6 +18,7 @@ from rcl_interfaces.msg import (
     SetParametersResult,
 )
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 
 class ParameterSet:
@@ -70,6 +71,13 @@ class ParameterSet:
         desc = ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING, description=description,
                                    read_only=read_only)
         return self._node.declare_parameter(name, str(default), desc).value
+
+    def topic_names(self, name: str, description: str, read_only: bool = True) -> list[str] | None:
+        """A string-array parameter of absolute topic names with no default (None when not given; the node
+        checks the names)."""
+        desc = ParameterDescriptor(name=name, type=ParameterType.PARAMETER_STRING_ARRAY, description=description,
+                                   read_only=read_only, additional_constraints="absolute topic names")
+        return self._node.declare_parameter(name, Parameter.Type.STRING_ARRAY, desc).value
 
     def choice(self, name: str, default: str, choices: Iterable[str], description: str,
                read_only: bool = False) -> str:

@@ -47,10 +47,8 @@ from pathlib import Path
 
 import foxglove
 from foxglove.websocket import ServerListener
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from micropos_bag.metadata import parse_qos_profiles
@@ -111,10 +109,8 @@ class LiveNode(Node):
         port = p.int("port", 8765, 0, 65535, "TCP port of the WebSocket server; 0 = any free port", read_only=True)
         port_file = p.string("port_file", "", "file to write the bound port to once serving; empty = none",
                              read_only=True)
-        requested = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY, ParameterDescriptor(
-            name="topics", type=ParameterType.PARAMETER_STRING_ARRAY, read_only=True,
-            description="topics to serve; empty = every topic but hidden ones, /rosout and /parameter_events",
-            additional_constraints="absolute topic names")).value
+        requested = p.topic_names(
+            "topics", "topics to serve; empty = every topic but hidden ones, /rosout and /parameter_events")
         self.queue_depth = p.int("queue_depth", 100, 1, 100_000, "keep-last depth of each served subscription",
                                  read_only=True)
         discovery_s = p.float("discovery_period_s", 0.5, 0.05, 60.0, "how often to look for new topics (s)",

@@ -58,7 +58,19 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
                         help="write the repaired bag to this new directory instead of in place")
     repair.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else there")
 
-    for verb in (info, plot, export, repair):
+    play = verbs.add_parser("play", help="republish a recorded run, with its /clock, as ros2 bag play would",
+                            description="Each topic is republished with the QoS its publishers offered when it was "
+                                        "recorded, the recorded CDR bytes, in log-time order. --rate R scales the "
+                                        "recorded timing (1 = as recorded); --rate 0 goes as fast as the "
+                                        "subscribers take it: steps are paced by the consumers reporting on "
+                                        "/plant/progress, as the lock-step plant paces them.")
+    play.add_argument("bag", metavar="BAG", help="bag directory or .mcap file")
+    play.add_argument("--topics", default=None, metavar="T[,T]", help="topics to republish (default: all)")
+    play.add_argument("--rate", type=float, default=1.0, metavar="R", help="time scale (default 1; 0 = lock-step)")
+    play.add_argument("--loop", action="store_true", help="start again at the end, until Ctrl-C")
+    play.add_argument("--wait-for-subscribers", action="store_true",
+                      help="start only once every republished topic has a subscriber (at most 30 s)")
+    for verb in (info, plot, export, repair, play):
         verb.set_defaults(func=run)
     parser.set_defaults(func=run)
     return parser
@@ -68,10 +80,10 @@ def run(args) -> int:
     """Run the verb in ``args.bag_command``; returns the exit status (errors go to stderr, status 2)."""
     from micropos_bag.reader import BagError
 
-    handlers = {"info": _info, "plot": _plot, "export": _export, "repair": _repair}
+    handlers = {"info": _info, "plot": _plot, "export": _export, "repair": _repair, "play": _play}
     handler = handlers.get(getattr(args, "bag_command", None))
     if handler is None:
-        print("micropos bag: choose one of info, plot, export, repair", file=sys.stderr)
+        print("micropos bag: choose one of info, plot, export, repair, play", file=sys.stderr)
         return EXIT_BAD_INPUT
     try:
         return handler(args)
@@ -81,6 +93,24 @@ def run(args) -> int:
     except OSError as exc:
         print(f"micropos bag {args.bag_command}: error: {exc}", file=sys.stderr)
         return EXIT_BAD_INPUT
+
+
+# ------------------------------------------------------------------------------------------------ play
+
+
+def _play(args) -> int:
+    import math
+
+    from micropos_bag.player_node import play_main
+
+    if not math.isfinite(args.rate) or args.rate < 0:
+        print(f"micropos bag play: --rate {args.rate}: a time scale >= 0 (0 = as fast as the subscribers take it)",
+              file=sys.stderr)
+        return EXIT_BAD_INPUT
+    topics = [t.strip() for t in args.topics.split(",") if t.strip()] if args.topics is not None else None
+    return play_main(args.bag, topics, args.rate, args.loop,
+                     lambda text: print(f"micropos bag play: {text}", file=sys.stderr, flush=True),
+                     wait_for_subscribers=args.wait_for_subscribers)
 
 
 # ------------------------------------------------------------------------------------------------ info

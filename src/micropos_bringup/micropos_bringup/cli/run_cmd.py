@@ -67,6 +67,11 @@ def add_parser(sub) -> None:
     c.add_argument("--external-nodes", default="", metavar="NAME[,NAME]",
                    help="nodes that run on another host (e.g. plant): not started here, waited for on the graph; "
                         "the job prints the 'micropos node' command that starts each (docs/MULTI_HOST.md)")
+    c.add_argument("--replay", default=None, metavar="BAG",
+                   help="re-run the estimator and the centring on a recorded run's /pickup/raw (no plant, no "
+                        "controllers) and compare their decisions per revolution with the recorded ones")
+    c.add_argument("-p", "--param", action="append", default=[], metavar="NODE.KEY:=VALUE", dest="params",
+                   help="with --replay: change a replayed node's parameter, e.g. -p pickup_estimator.preset:=paper")
     add_live_options(c)
     c.set_defaults(func=run_centring_cmd)
     e = jobs.add_parser("separation", help="multi-orientation error separation: part form vs spindle error",
@@ -244,6 +249,12 @@ def parse_external_nodes(text: str, graph_nodes: tuple[str, ...] | None = None,
 
 
 def run_centring_cmd(args) -> int:
+    if args.replay is not None:
+        return run_replay_cmd(args)
+    if args.params:
+        print("micropos run centring: -p changes a replayed node's parameter: it goes with --replay BAG",
+              file=sys.stderr)
+        return 2
     try:
         req = centring_request(args)
         external = parse_external_nodes(args.external_nodes)
@@ -278,6 +289,55 @@ def centring_and_report(req, run_dir: Path, bag: Path | None, as_json: bool, nam
         if bag:
             print(f"  bag: {bag}")
     return 0 if summary["centred"] else 1
+
+
+def parse_node_params(items: list[str]) -> dict[str, dict]:
+    """``["pickup_estimator.preset:=paper"]`` -> ``{"pickup_estimator": {"preset": "paper"}}``; ValueError."""
+    from micropos_bringup.cli.node_cmd import parse_overrides
+
+    out: dict[str, dict] = {}
+    for item in items:
+        node, dot, rest = item.partition(".")
+        if not dot or not node or ":=" not in rest:
+            raise ValueError(f"-p {item!r}: expected NODE.KEY:=VALUE, e.g. pickup_estimator.preset:=paper")
+        out.setdefault(node, {}).update(parse_overrides([rest]))
+    return out
+
+
+def run_replay_cmd(args) -> int:
+    from micropos_bringup.jobs.replay import ReplayError, run_centring_replay
+
+    name = "micropos run centring --replay"
+    try:
+        overrides = parse_node_params(args.params)
+    except ValueError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    run_dir = default_run_dir("replay", args.out)
+
+    def progress(text: str) -> None:
+        print(f"{name}: {text}", file=sys.stderr if args.json else sys.stdout, flush=True)
+
+    try:
+        summary = _execute(name, lambda: run_centring_replay(Path(args.replay), run_dir, overrides, progress), run_dir)
+    except ReplayError as exc:
+        print(f"{name}: {exc}", file=sys.stderr)
+        return 2
+    if summary is None:
+        return 1
+    if args.json:
+        print(json.dumps(summary))
+        return 0
+    print(f"{name}: {len(summary['cycles'])} revolution(s) measured; replayed vs recorded eccentricity:")
+    for row in summary["cycles"]:
+        rep = row.get("eccentricity_m")
+        rec = row.get("recorded_eccentricity_m")
+        diff = row.get("difference_m")
+        print(f"  revolution {row['revolution']}: replayed {'-' if rep is None else f'{rep * 1e6:.4f} um'}, recorded "
+              f"{'-' if rec is None else f'{rec * 1e6:.4f} um'}, difference "
+              f"{'-' if diff is None else f'{diff * 1e9:+.3f} nm'}")
+    print(f"  summary: {run_dir / 'summary.json'}")
+    return 0
 
 
 SEPARATION_KEYS = ("orientations", "part_form_residual_m", "part_goal_m", "spindle_error_residual_m", "spindle_goal_m",

@@ -19,6 +19,7 @@ runner knows its nodes by their enclave and refuses to go on if another job's no
 
 from __future__ import annotations
 
+import json
 import os
 import re
 import shlex
@@ -153,7 +154,11 @@ class GraphJob:
                                                     port_file=str(self._live_port_file))
         if bag_dir is not None:
             nodes = (*nodes, "recorder") if "recorder" not in nodes else nodes
-            overrides.setdefault("recorder", {})["bag_dir"] = str(bag_dir)
+            # the bag says how the job started each node (micropos_node_settings): a replay starts them the same way
+            settings = {n: p for n, p in lock_step_overrides(nodes, overrides).items()
+                        if n in nodes and n not in ("recorder", "live")}
+            overrides.setdefault("recorder", {}).update(bag_dir=str(bag_dir),
+                                                        node_settings=json.dumps(settings, sort_keys=True))
         self.specs: list[NodeSpec] = graph(nodes, lock_step_overrides(nodes, overrides))
         self._domain_lock = None
         domain = None

@@ -1,0 +1,169 @@
+"""The publishing side of a replay: a :class:`~micropos_bag.playback.PlaybackPlan` republished on a node.
+
+``BagPlayer(node, plan, rate)`` creates one publisher per topic of the plan with the QoS recorded for it and
+publishes each message's CDR bytes as they were recorded (``Publisher.publish(bytes)``), at the times of
+:func:`micropos_bag.playback.wall_offset_s` for ``rate`` > 0, or paced by the consumers on ``/plant/progress``
+(:class:`micropos_bag.playback.StepPacer`) for ``rate`` 0. The caller's node is spun between messages, so its
+own subscriptions (a job's) keep running. :func:`play_main` is ``micropos bag play``'s process: its own rclpy
+context and node, stopped by Ctrl-C.
+"""
+
+from __future__ import annotations
+
+import time
+
+from rclpy.duration import Duration
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from micropos_bag.playback import PlaybackPlan, StepPacer, wall_offset_s
+
+_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": DurabilityPolicy.VOLATILE}
+#: the replay's pacing window (steps): the lock-step plant's own (micropos_bringup.graph.PACE_WINDOW_STEPS)
+PACE_WINDOW_STEPS = 50
+#: without a consumer to pace by (rate 0), wait for every reliable publisher's acknowledgements this often
+ACK_EVERY = 200
+#: rate 0: a step held this long (s) with no report from the consumers goes out anyway (one per this period): a
+#: report lost to a late match would otherwise hold the replay for ever, since a consumer reports only what it
+#: takes in, and it takes in only what the player sends
+STALL_S = 0.5
+
+
+def _message_class(type_name: str):
+    import importlib
+
+    package, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
+
+
+class BagPlayer:
+    """Republishes a plan on ``node``; ``expect`` names the /plant/progress consumers waited for from the start."""
+
+    def __init__(self, node, plan: PlaybackPlan, rate: float, expect: tuple[str, ...] = ()) -> None:
+        from micropos_common import qos, topics
+        from micropos_msgs.msg import Progress
+
+        if not rate >= 0.0:
+            raise ValueError(f"rate must be >= 0 (0 = as fast as the subscribers take it), got {rate}")
+        self.node, self.plan, self.rate = node, plan, rate
+        self.publishers = {}
+        for t in plan.topics:
+            profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=t.qos["depth"],
+                                 reliability=_RELIABILITY[t.qos["reliability"]],
+                                 durability=_DURABILITY[t.qos["durability"]])
+            self.publishers[t.name] = node.create_publisher(_message_class(t.type), t.name, profile)
+        first = next((s for s in plan.steps if s is not None), 0)
+        self.pacer = StepPacer(PACE_WINDOW_STEPS, expect, first)
+        self._progress_sub = None
+        self._last_report = time.monotonic()
+        self.stalls = 0
+        if rate == 0.0:
+            self._progress_sub = node.create_subscription(Progress, topics.PLANT_PROGRESS, self._on_progress,
+                                                          qos.STREAM_QOS)
+        self.expect = tuple(expect)
+        self.published = 0
+
+    def _on_progress(self, msg) -> None:
+        self.pacer.report(msg.consumer, msg.step)
+        self._last_report = time.monotonic()
+
+    def wait_for_consumers(self, spin_once, timeout_s: float) -> bool:
+        """rate 0: spin until the expected consumers' /plant/progress publishers have matched (True), at most
+        ``timeout_s``."""
+        if self._progress_sub is None:
+            return True
+        deadline = time.monotonic() + timeout_s
+        while self._progress_sub.get_publisher_count() < len(self.expect):
+            if time.monotonic() >= deadline:
+                return False
+            spin_once(0.05)
+        return True
+
+    def wait_for_subscribers(self, spin_once, timeout_s: float) -> list[str]:
+        """Spin until every publisher has at least one subscriber matched (at most ``timeout_s``); the topics
+        still without one."""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            lonely = [name for name, pub in self.publishers.items() if pub.get_subscription_count() == 0]
+            if not lonely or time.monotonic() >= deadline:
+                return lonely
+            spin_once(0.05)
+
+    def play(self, spin_once, should_stop=lambda: False) -> int:
+        """Publish the whole plan once (``spin_once(timeout_s)`` spins the node); the number published."""
+        msgs, steps = self.plan.messages, self.plan.steps
+        if not msgs:
+            return 0
+        t0, first = time.monotonic(), msgs[0].log_time_ns
+        since_ack = 0
+        for msg, step in zip(msgs, steps, strict=True):
+            if should_stop():
+                break
+            if self.rate > 0:
+                due = t0 + wall_offset_s(msg.log_time_ns, first, self.rate)
+                while (left := due - time.monotonic()) > 0 and not should_stop():
+                    spin_once(min(left, 0.05))
+            elif step is not None and self.pacer.reported:
+                held = time.monotonic()
+                while not self.pacer.may_publish(step) and not should_stop():
+                    spin_once(0.01)
+                    if time.monotonic() - max(held, self._last_report) > STALL_S:
+                        self.stalls += 1
+                        break
+            elif not self.pacer.reported:
+                since_ack += 1
+                if since_ack >= ACK_EVERY:
+                    since_ack = 0
+                    for pub in self.publishers.values():
+                        pub.wait_for_all_acked(Duration(seconds=1.0))
+            self.publishers[msg.topic].publish(msg.data)
+            self.published += 1
+            spin_once(0.0)
+        return self.published
+
+
+#: how long ``--wait-for-subscribers`` waits (s)
+SUBSCRIBER_WAIT_S = 30.0
+
+
+def play_main(bag: str, topics: list[str] | None, rate: float, loop: bool, progress=print,
+              wait_for_subscribers: bool = False) -> int:
+    """``micropos bag play``: republish ``bag`` until its end (or forever with ``loop``) or Ctrl-C; with
+    ``wait_for_subscribers``, not before every topic has a subscriber (exit 1 if one has none in 30 s)."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    from micropos_bag.playback import playback_plan
+    from micropos_bag.reader import BagReader
+
+    with BagReader(bag) as reader:
+        plan = playback_plan(reader, topics)
+    rclpy.init()
+    node = rclpy.create_node("bag_player")
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    stopped = []
+    try:
+        player = BagPlayer(node, plan, rate)
+        if wait_for_subscribers:
+            lonely = player.wait_for_subscribers(lambda timeout: executor.spin_once(timeout_sec=timeout),
+                                                 SUBSCRIBER_WAIT_S)
+            if lonely:
+                progress(f"no subscriber within {SUBSCRIBER_WAIT_S:g} s on {', '.join(lonely)}: nothing played")
+                return 1
+        progress(f"playing {len(plan.messages)} messages on {len(plan.topics)} topics "
+                 f"({plan.duration_ns * 1e-9:.3f} s recorded) at rate {rate:g}" + (", looping" if loop else ""))
+        rounds = 0
+        while True:
+            player.play(lambda timeout: executor.spin_once(timeout_sec=timeout), lambda: bool(stopped))
+            rounds += 1
+            if not loop or stopped:
+                break
+        progress(f"published {player.published} messages ({rounds} round{'s' * (rounds != 1)})")
+    except KeyboardInterrupt:
+        stopped.append(True)
+    finally:
+        executor.remove_node(node)
+        node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
