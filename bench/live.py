@@ -86,19 +86,25 @@ def main() -> int:
             runs.append(out)
             if not args.json:
                 extra = f", client got {out['live_messages_per_s']:.0f} msg/s" if "live_messages_per_s" in out else ""
+                if "live" in out["cpu_percent_by_node"]:
+                    extra += f", live node {out['cpu_percent_by_node']['live']:.1f} % CPU"
                 print(f"round {r + 1} {name:<30} {out['steps_per_s']:7.0f} steps/s  ping-pong "
                       f"{out['pingpong_round_trips_per_s']:7.0f}/s  ratio {out['ratio_to_pingpong']:.3f}{extra}",
                       flush=True)
     medians = {n: statistics.median(o["ratio_to_pingpong"] for o in runs if o["condition"] == n) for n in CONDITIONS}
+    steps = {n: statistics.median(o["steps_per_s"] for o in runs if o["condition"] == n) for n in CONDITIONS}
+    live_cpu = {n: statistics.median(o["cpu_percent_by_node"].get("live", 0.0) for o in runs if o["condition"] == n)
+                for n in CONDITIONS}
     base = medians[CONDITIONS[0]]
-    summary = {"runs": runs, "median_ratio_to_pingpong": medians,
+    summary = {"runs": runs, "median_ratio_to_pingpong": medians, "median_steps_per_s": steps,
+               "median_live_node_cpu_percent": live_cpu,
                "relative_to_no_live_node": {n: m / base for n, m in medians.items()}}
     if args.json:
         print(json.dumps(summary))
     else:
         for n in CONDITIONS:
             print(f"{n:<30} median ratio to ping-pong {medians[n]:.3f}  relative to no live node "
-                  f"{medians[n] / base:.3f}")
+                  f"{medians[n] / base:.3f}  median {steps[n]:.0f} steps/s  live node {live_cpu[n]:.1f} % CPU")
     return 0
 
 

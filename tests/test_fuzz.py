@@ -123,6 +123,8 @@ def hostile(lo: float, hi: float):
 
 
 STEP_KINDS = ("past", "zero", "now", "next", "future", "huge")
+#: how far the estimator may be behind the plant's step: the pace window (50) and the centring's reporting period
+ESTIMATOR_LAG_STEPS = 60
 steps = st.tuples(st.sampled_from(STEP_KINDS), st.integers(0, 5))
 stamps = st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1))
 texts = st.one_of(st.just(""), st.text(max_size=12), st.sampled_from(["x", "y", "spindle", "deadbeat"]))
@@ -237,6 +239,13 @@ class Fuzzer:
         return {"past": max(0, k // 2 - d), "zero": 0, "now": k, "next": k + 1 + d, "future": k + BIG_STEP + d,
                 "huge": 2**64 - 1 - d}[kind]
 
+    def stale(self, kind_offset, sent_step: int, lag: int = 0) -> bool:
+        """True when a message for ``sent_step`` (kind past or zero) is surely older than what its receiver has
+        taken in: the plant and the controllers are in the lock-step handshake (they have taken step now - 1), the
+        estimator may be up to ``lag`` steps behind (the pace window and the centring's reporting period). A past
+        step that is not surely stale (a graph that has hardly started) may be taken as new: nothing is required."""
+        return kind_offset[0] in ("past", "zero") and sent_step < self.now_step() - lag
+
     def counts(self) -> dict[str, int]:
         return {name: entry[2] for name, entry in self.w.diag.items()}
 
@@ -338,18 +347,19 @@ class Fuzzer:
             need = []
             if not math.isfinite(volts):
                 need.append(("plant: non-finite command",))
-            if step[0] in ("past", "zero", "future", "huge"):
+            if step[0] in ("future", "huge") or self.stale(step, k):
                 need.append(("plant: command dropped",))
             return need
         if kind == "feedback":
             _, axis, position, step, upper, lower, sensor = ev
-            msg = self.msg["feedback"](step=self.step_of(step), position=position, at_upper_stop=upper,
+            k = self.step_of(step)
+            msg = self.msg["feedback"](step=k, position=position, at_upper_stop=upper,
                                        at_lower_stop=lower, sensor=sensor)
             self._header(msg, (0, 0), axis)
             self.pubs["feedback", axis].publish(msg)
             lo, hi = STOPS[0] - MEASUREMENT_MARGIN_M, STOPS[1] + MEASUREMENT_MARGIN_M
             bad = (not (math.isfinite(position) and lo <= position <= hi)
-                   or step[0] in ("past", "zero", "future", "huge"))
+                   or step[0] in ("future", "huge") or self.stale(step, k))
             return [(f"deadbeat_{axis}: feedback ignored", f"deadbeat_{axis}: feedback rejected")] if bad else []
         if kind == "raw":
             _, deflection, step, over, angle, revolution = ev
@@ -359,7 +369,7 @@ class Fuzzer:
             self.pubs["raw"].publish(msg)
             self.sent = (self.pubs["raw"], msg)
             bad = (over or not math.isfinite(deflection) or abs(deflection) > PICKUP_RANGE_M * (1 + 1e-6)
-                   or step[0] in ("past", "zero", "future", "huge"))
+                   or step[0] in ("future", "huge") or self.stale(step, msg.step, ESTIMATOR_LAG_STEPS))
             return [("pickup_estimator: sample skipped", "pickup_estimator: sample rejected")] if bad else []
         if kind == "estimate":
             _, deflection, step, valid, over, angle = ev

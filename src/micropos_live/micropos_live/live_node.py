@@ -12,7 +12,9 @@ last one leaves. With no client connected the node has no ROS subscription and c
 
 Speed: as in the recorder, no executor runs the served subscriptions: a serving thread takes what waits on
 each (``take_message``, raw CDR) and hands it to the server (``Channel.log``, about 3 us); the executor thread
-discovers topics and reconciles the subscriptions with what the clients watch (every ``reconcile_period_s``).
+discovers topics and, woken by a guard condition the server's subscribe and unsubscribe callbacks trigger,
+reconciles the subscriptions with what the clients watch. With no client the serving thread sleeps on an event
+and the executor wakes only for discovery (every ``discovery_period_s``).
 Two modes, by ``max_rate_hz``:
 
 * sampled (``max_rate_hz`` > 0, default 50): each served subscription keeps only its latest message (keep-last
@@ -28,7 +30,7 @@ per-client queue).
 
 Parameters (read-only, declared with their ranges): ``host`` (default 127.0.0.1, this host only), ``port``
 (8765; 0 = any free port), ``port_file`` (if set, the port actually bound is written there once serving),
-``topics``, ``queue_depth``, ``discovery_period_s``, ``reconcile_period_s``, ``max_rate_hz``,
+``topics``, ``queue_depth``, ``discovery_period_s``, ``max_rate_hz``,
 ``client_backlog``. A port that cannot be bound is refused at start-up (exit 2, the reason).
 """
 
@@ -69,14 +71,16 @@ _DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": 
 class _Listener(ServerListener):
     """foxglove-sdk's callbacks (on the server's thread): who watches which channel."""
 
-    def __init__(self, watchers: Watchers) -> None:
-        self.watchers = watchers
+    def __init__(self, watchers: Watchers, changed) -> None:
+        self.watchers, self.changed = watchers, changed
 
     def on_subscribe(self, client, channel) -> None:
         self.watchers.subscribe(client.id, channel.topic)
+        self.changed()
 
     def on_unsubscribe(self, client, channel) -> None:
         self.watchers.unsubscribe(client.id, channel.topic)
+        self.changed()
 
 
 class _Served:
@@ -115,8 +119,6 @@ class LiveNode(Node):
                                  read_only=True)
         discovery_s = p.float("discovery_period_s", 0.5, 0.05, 60.0, "how often to look for new topics (s)",
                               read_only=True)
-        reconcile_s = p.float("reconcile_period_s", 0.05, 0.005, 5.0,
-                              "how often to match the subscriptions to what the clients watch (s)", read_only=True)
         max_rate = p.float("max_rate_hz", 50.0, 0.0, 1e4,
                            "sampled: the latest message of each channel this many times a second; 0 = every message",
                            read_only=True)
@@ -134,16 +136,19 @@ class LiveNode(Node):
         self.refused: set[str] = set()
         self._group = TakenByAThread()
         self._sweep_list: list[_Served] = []
-        self._retired: list = []
+        self._sweep_lock = threading.Lock()     # held by the serving thread through a sweep
+        self._has_work = threading.Event()      # set while a subscription is served
         self._seen_generation = -1
         self.take_errors = 0
         self.last_take_error = ""
         self._stop = threading.Event()
         self.fox_context = foxglove.Context()
+        self._wake = self.create_guard_condition(self.reconcile)
         try:
             self.server = foxglove.start_server(
                 name="micropos", host=host, port=port, context=self.fox_context,
-                server_listener=_Listener(self.watchers), capabilities=[], message_backlog_size=backlog)
+                server_listener=_Listener(self.watchers, self._wake.trigger), capabilities=[],
+                message_backlog_size=backlog)
         except Exception as exc:  # noqa: BLE001 - the SDK's error names the cause (address in use, bad host)
             raise StartupError(f"cannot serve the live view on {host}:{port}: {exc}") from exc
         self.port = self.server.port
@@ -152,7 +157,6 @@ class LiveNode(Node):
         self._thread.start()
         wall = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(discovery_s, self.discover, clock=wall)
-        self.create_timer(reconcile_s, self.reconcile, clock=wall)
         self.discover()
         if port_file:
             _write_atomically(Path(port_file), f"{self.port}\n")
@@ -190,13 +194,11 @@ class LiveNode(Node):
         channel = foxglove.Channel(name, schema=schema, message_encoding="cdr", context=self.fox_context)
         self.served[name] = _Served(name, type_name, msg_type, channel, qos)
         self._seen_generation = -1  # a client may already watch it (a channel of a topic that came back)
+        self.reconcile()
 
     def reconcile(self) -> None:
-        """Subscribe to the topics a client watches, unsubscribe from the others (after the serving thread let
-        go of them: a retired subscription is destroyed one period later)."""
-        for sub in self._retired:
-            self.destroy_subscription(sub)
-        self._retired = []
+        """Subscribe to the topics a client watches, unsubscribe from the others (between two sweeps of the
+        serving thread: a subscription is never destroyed under it)."""
         generation = self.watchers.generation
         if generation == self._seen_generation:
             return
@@ -209,11 +211,18 @@ class LiveNode(Node):
                                                      callback_group=self._group)
                 changed = True
             elif topic.name not in wanted and topic.sub is not None:
-                self._retired.append(topic.sub)
-                topic.sub = None
+                with self._sweep_lock:
+                    self._sweep_list = [t for t in self._sweep_list if t is not topic]
+                    self.destroy_subscription(topic.sub)
+                    topic.sub = None
                 changed = True
         if changed:
-            self._sweep_list = [t for t in self.served.values() if t.sub is not None]
+            with self._sweep_lock:
+                self._sweep_list = [t for t in self.served.values() if t.sub is not None]
+            if self._sweep_list:
+                self._has_work.set()
+            else:
+                self._has_work.clear()
             self.get_logger().info("serving " + (", ".join(t.name for t in self._sweep_list) or "nothing"))
 
     # -- serving thread --------------------------------------------------------------------------------
@@ -221,6 +230,10 @@ class LiveNode(Node):
         period = self.sample_period_s
         next_t = time.monotonic()
         while not self._stop.is_set():
+            if not self._has_work.is_set():
+                self._has_work.wait(0.5)        # no client watches anything: no wake-ups but this one
+                next_t = time.monotonic()
+                continue
             if period:
                 next_t += period
                 self._sweep()
@@ -231,6 +244,10 @@ class LiveNode(Node):
 
     def _sweep(self) -> int:
         """Take what waits on each served subscription (at most its depth) and hand it to the server."""
+        with self._sweep_lock:
+            return self._sweep_locked()
+
+    def _sweep_locked(self) -> int:
         count = 0
         for topic in self._sweep_list:
             sub = topic.sub
@@ -248,6 +265,7 @@ class LiveNode(Node):
     def close(self) -> None:
         """Stop serving: the thread ends, the server closes its connections."""
         self._stop.set()
+        self._has_work.set()
         self._thread.join(timeout=2.0)
         self.server.stop()
         if self.take_errors:
