@@ -109,7 +109,9 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
         node = job.node
         node.create_subscription(CentringStatus, topics.CENTRING_STATUS, statuses.append, qos.STATUS_QOS)
         player = BagPlayer(node, plan, rate=0.0, expect=("centring",))
-        job.wait_subscribed([player.publishers["/pickup/raw"]])
+        # every replayed topic has a reader in the two nodes (the estimator's raw, the centring's states, both
+        # nodes' /clock): none of the first messages may go out before it has matched
+        job.wait_subscribed(list(player.publishers.values()))
         if not player.wait_for_consumers(lambda timeout: job.session.executor.spin_once(timeout_sec=timeout), 20.0):
             raise JobError("the centring's /plant/progress did not reach the replay in 20 s")
         client = node.create_client(Trigger, topics.CENTRE_SERVICE)
@@ -137,8 +139,8 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
         if i < len(replayed):
             row.update(replayed[i])
         else:
-            row["message"] = ("not measured by the replay: its centring waited for the table to reach its own set-"
-                              "points, which the recorded moves reach only to within its 1 pm match")
+            row["message"] = ("not measured by the replay: its centring takes the recorded table as settled only "
+                              "on its own set-points, which the recorded moves reach to a few pm at best")
         if i < len(recorded):
             row["recorded_eccentricity_m"] = recorded[i]["eccentricity_m"]
             row["recorded_message"] = recorded[i]["message"]
@@ -150,4 +152,6 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
             "recorded_first_cycle_eccentricity_m": first.get("recorded_eccentricity_m", math.nan),
             "first_cycle_difference_m": first.get("difference_m", math.nan), "cycles": cycles,
             "node_settings": settings, "notes": notes, "messages_replayed": player.published, "wall_time_s": wall_s,
-            "pacing_stalls": player.stalls}
+            "pacing_stalls": player.stalls,
+            "statuses": [{"sim_time_s": st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec, "cycle": int(st.cycle),
+                          "state": int(st.state), "message": str(st.message)} for st in statuses]}
