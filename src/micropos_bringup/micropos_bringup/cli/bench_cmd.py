@@ -15,6 +15,9 @@ def add_parser(sub) -> None:
     g.add_argument("--no-record", action="store_true", help="leave the recorder out")
     g.add_argument("--out", default=None)
     g.add_argument("--json", action="store_true")
+    g.add_argument("--live", type=int, nargs="?", const=0, default=None, metavar="PORT",
+                   help="with the live node serving the graph (no client; any free port unless given): its cost; "
+                        "bench/live.py also measures it with a client watching every channel")
     g.set_defaults(func=run_graph)
     r = b.add_parser("realtime", help="plant on a 1 kHz wall timer: deadline misses and feedback-to-command latency")
     r.add_argument("--seconds", type=float, default=10.0)
@@ -60,15 +63,19 @@ def _show(d: dict, as_json: bool) -> None:
 def run_graph(args) -> int:
     from micropos_bringup.cli.run_cmd import default_run_dir
     from micropos_bringup.jobs.bench import BenchUnavailable, graph_speed, pingpong_module
+    from micropos_bringup.jobs.graph_job import LiveView
 
     if not _check_seconds(args):
         return 2
     try:
         pingpong_module()
-    except BenchUnavailable as exc:
+        live = None if args.live is None else LiveView(port=args.live)
+    except (BenchUnavailable, ValueError) as exc:
         print(f"micropos bench graph: {exc}", file=sys.stderr)
         return 2
-    d = graph_speed(args.seconds, default_run_dir("bench-graph", args.out), _progress(args), not args.no_record)
+    d = graph_speed(args.seconds, default_run_dir("bench-graph", args.out), _progress(args), not args.no_record,
+                    live=live)
+    d["live"] = live is not None
     _show(d, args.json)
     return 0
 
