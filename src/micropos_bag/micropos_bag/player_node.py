@@ -37,9 +37,17 @@ def _message_class(type_name: str):
 
 
 class BagPlayer:
-    """Republishes a plan on ``node``; ``expect`` names the /plant/progress consumers waited for from the start."""
+    """Republishes a plan on ``node``; ``expect`` names the /plant/progress consumers waited for from the start.
 
-    def __init__(self, node, plan: PlaybackPlan, rate: float, expect: tuple[str, ...] = ()) -> None:
+    ``sync_topics`` (rate 0): a message of one of these topics goes out only once the expected consumers have
+    reported the step of every other message sent before it. A consumer that reports what it derived from one
+    stream (the centring: the estimates of the pick-up samples) then sees the messages of the synchronised
+    topics (the controller states) where the recording put them in that stream, not up to a pacing window
+    later: the centring's timing decisions (settled since which step, dwell until which) come out as recorded.
+    """
+
+    def __init__(self, node, plan: PlaybackPlan, rate: float, expect: tuple[str, ...] = (),
+                 sync_topics: tuple[str, ...] = ()) -> None:
         from micropos_common import qos, topics
         from micropos_msgs.msg import Progress
 
@@ -62,6 +70,12 @@ class BagPlayer:
                                                           qos.STREAM_QOS)
         self.expect = tuple(expect)
         self.published = 0
+        self.last_step: int | None = None    # the step of the last published message that has one
+        self.sync_topics = frozenset(sync_topics)
+        self._stream_step: int | None = None  # the step of the last published message not of a sync topic
+        self._next = 0                       # index of the next message to publish
+        self._t0: float | None = None
+        self._since_ack = 0
 
     def _on_progress(self, msg) -> None:
         self.pacer.report(msg.consumer, msg.step)
@@ -89,37 +103,70 @@ class BagPlayer:
                 return lonely
             spin_once(0.05)
 
-    def play(self, spin_once, should_stop=lambda: False) -> int:
-        """Publish the whole plan once (``spin_once(timeout_s)`` spins the node); the number published."""
+    def play(self, spin_once, should_stop=lambda: False, before_log_ns: int | None = None) -> int:
+        """Publish the plan from where the last call stopped to its end, or to the first message logged at or
+        after ``before_log_ns`` (``spin_once(timeout_s)`` spins the node); the number published in all. The
+        timing of ``rate`` > 0 counts from the first call."""
         msgs, steps = self.plan.messages, self.plan.steps
         if not msgs:
             return 0
-        t0, first = time.monotonic(), msgs[0].log_time_ns
-        since_ack = 0
-        for msg, step in zip(msgs, steps, strict=True):
-            if should_stop():
+        if self._t0 is None:
+            self._t0 = time.monotonic()
+        first = msgs[0].log_time_ns
+        while self._next < len(msgs):
+            msg, step = msgs[self._next], steps[self._next]
+            if should_stop() or (before_log_ns is not None and msg.log_time_ns >= before_log_ns):
                 break
             if self.rate > 0:
-                due = t0 + wall_offset_s(msg.log_time_ns, first, self.rate)
+                due = self._t0 + wall_offset_s(msg.log_time_ns, first, self.rate)
                 while (left := due - time.monotonic()) > 0 and not should_stop():
                     spin_once(min(left, 0.05))
             elif step is not None and self.pacer.reported:
                 held = time.monotonic()
-                while not self.pacer.may_publish(step) and not should_stop():
-                    spin_once(0.01)
+                while not should_stop() and not (self._synced(msg.topic) and self.pacer.may_publish(step)):
+                    spin_once(0.001 if msg.topic in self.sync_topics else 0.01)
                     if time.monotonic() - max(held, self._last_report) > STALL_S:
                         self.stalls += 1
                         break
             elif not self.pacer.reported:
-                since_ack += 1
-                if since_ack >= ACK_EVERY:
-                    since_ack = 0
-                    for pub in self.publishers.values():
-                        pub.wait_for_all_acked(Duration(seconds=1.0))
+                self._since_ack += 1
+                if self._since_ack >= ACK_EVERY:
+                    self._since_ack = 0
+                    self.wait_for_acks(1.0)
             self.publishers[msg.topic].publish(msg.data)
             self.published += 1
+            if step is not None:
+                self.last_step = step
+                if msg.topic not in self.sync_topics:
+                    self._stream_step = step
+            self._next += 1
             spin_once(0.0)
         return self.published
+
+    def _synced(self, topic: str) -> bool:
+        """A message of ``topic`` may go out: not a sync topic, or every expected consumer has reported the step
+        of the last other message sent."""
+        if topic not in self.sync_topics or self._stream_step is None:
+            return True
+        return all(self.pacer.reported.get(c, -1) >= self._stream_step for c in self.expect)
+
+    def rewind(self) -> None:
+        """Start the plan again from its first message (``--loop``)."""
+        self._next, self._t0, self._stream_step = 0, None, None
+
+    def wait_for_acks(self, timeout_s: float) -> bool:
+        """Wait until every matched subscriber of every reliable publisher has acknowledged what it was sent (a
+        subscriber that had not matched us yet on its side acknowledges only once it has)."""
+        return all(pub.wait_for_all_acked(Duration(seconds=timeout_s)) for pub in self.publishers.values())
+
+    def wait_taken(self, consumer: str, step: int, spin_once, timeout_s: float) -> bool:
+        """Spin until ``consumer`` has reported step ``step`` on /plant/progress (True), at most ``timeout_s``."""
+        deadline = time.monotonic() + timeout_s
+        while self.pacer.reported.get(consumer, -1) < step:
+            if time.monotonic() >= deadline:
+                return False
+            spin_once(0.01)
+        return True
 
 
 #: how long ``--wait-for-subscribers`` waits (s)
@@ -159,6 +206,7 @@ def play_main(bag: str, topics: list[str] | None, rate: float, loop: bool, progr
             rounds += 1
             if not loop or stopped:
                 break
+            player.rewind()
         progress(f"published {player.published} messages ({rounds} round{'s' * (rounds != 1)})")
     except KeyboardInterrupt:
         stopped.append(True)

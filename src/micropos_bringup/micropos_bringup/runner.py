@@ -35,6 +35,9 @@ from pathlib import Path
 from micropos_bringup.graph import NodeSpec, expected_matches
 from micropos_common.lifeline import Lifeline, spawn
 
+#: nodes a runner stops after all the others (they take in what the others send)
+STOPPED_LAST = ("recorder",)
+
 
 class NodeFailed(RuntimeError):
     """A node process exited while the graph was starting or running."""
@@ -198,10 +201,27 @@ class GraphRunner:
                 raise ExternalNodeLost(name)
         self._external_seen = time.monotonic()
 
-    def stop(self, timeout_s: float = 5.0) -> dict[str, int | None]:
-        """Stop every started process by its PID; returns each one's exit status."""
+    def stop(self, timeout_s: float = 5.0, last: tuple[str, ...] = STOPPED_LAST) -> dict[str, int | None]:
+        """Stop every started process by its PID; returns each one's exit status. The nodes named in ``last`` are
+        stopped once the others have ended: the recorder takes in what the others sent up to their end (a
+        recorder stopped with them could end before a loaded machine had delivered their last messages to it;
+        seen: an identification bag that ended 1 step before the manoeuvre's end the job had seen)."""
+        first = [p for name, p in self.procs.items() if name not in last]
+        final = [p for name, p in self.procs.items() if name in last]
+        for wave in (first, final):
+            self._stop_processes(wave, timeout_s)
+        for log in self._logs.values():
+            log.close()
+        if self._lifeline is not None:
+            self._lifeline.cut()  # a node that outlived its SIGKILL (it cannot) would stop on this
+            self._lifeline = None
+        return {name: p.returncode for name, p in self.procs.items()}
+
+    @staticmethod
+    def _stop_processes(procs, timeout_s: float) -> None:
+        """SIGINT, then SIGTERM, then SIGKILL, each to the processes still running, waiting after each."""
         for sig, wait in ((signal.SIGINT, timeout_s), (signal.SIGTERM, 2.0), (signal.SIGKILL, 2.0)):
-            running = [p for p in self.procs.values() if p.poll() is None]
+            running = [p for p in procs if p.poll() is None]
             if not running:
                 break
             for p in running:
@@ -215,12 +235,6 @@ class GraphRunner:
                     p.wait(timeout=max(0.0, deadline - time.monotonic()))
                 except subprocess.TimeoutExpired:
                     pass
-        for log in self._logs.values():
-            log.close()
-        if self._lifeline is not None:
-            self._lifeline.cut()  # a node that outlived its SIGKILL (it cannot) would stop on this
-            self._lifeline = None
-        return {name: p.returncode for name, p in self.procs.items()}
 
     def __enter__(self) -> GraphRunner:
         self.start()

@@ -17,10 +17,11 @@ reconciles the subscriptions with what the clients watch. With no client the ser
 and the executor wakes only for discovery (every ``discovery_period_s``).
 Two modes, by ``max_rate_hz``:
 
-* sampled (``max_rate_hz`` > 0, default 50): each served subscription keeps only its latest message (keep-last
-  depth 1), and the thread takes one per topic every 1/``max_rate_hz`` s. The middleware drops the others in
-  C++; Python touches 50 messages a second per topic, not the 1,000 of the loop's streams. A plot of the table
-  or of the pick-up against the spindle angle (300 points per revolution at 10 rpm) is what the eye needs.
+* sampled (``max_rate_hz`` > 0, default 50): each served subscription is best effort and keeps only its latest
+  message (keep-last depth 1), and the thread takes one per topic every 1/``max_rate_hz`` s. The middleware drops
+  the others in C++; Python touches 50 messages a second per topic, not the 1,000 of the loop's streams. A plot
+  of the table or of the pick-up against the spindle angle (300 points per revolution at 10 rpm) is what the eye
+  needs.
 * every message (``max_rate_hz`` 0): subscriptions ``queue_depth`` deep, swept back to back, every message
   served. With a client watching the 1 kHz streams this costs the graph a core's worth of takes
   (bench/live.py).
@@ -187,9 +188,12 @@ class LiveNode(Node):
             self.diag.reject("topic not served", f"{name}: type {type_name} is not installed here ({exc})")
             return
         q = subscription_qos(parse_qos_profiles([i.qos_profile for i in infos]), self.queue_depth)
-        # sampled: only the latest message is kept (the publishers' depth does not matter to a view)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if self.sample_period_s else q["depth"],
-                         reliability=_RELIABILITY[q["reliability"]], durability=_DURABILITY[q["durability"]])
+        # sampled: only the latest message is kept (the publishers' depth does not matter to a view), and the reader
+        # is best effort: a reliable one makes every publisher track and acknowledge each 1 kHz message for it
+        sampled = bool(self.sample_period_s)
+        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if sampled else q["depth"],
+                         reliability=ReliabilityPolicy.BEST_EFFORT if sampled else _RELIABILITY[q["reliability"]],
+                         durability=_DURABILITY[q["durability"]])
         schema = foxglove.Schema(name=type_name, encoding="ros2msg", data=text.encode("utf-8"))
         channel = foxglove.Channel(name, schema=schema, message_encoding="cdr", context=self.fox_context)
         self.served[name] = _Served(name, type_name, msg_type, channel, qos)

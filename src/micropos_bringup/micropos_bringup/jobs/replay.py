@@ -97,18 +97,29 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
                                  require=("/pickup/raw", topics.CENTRING_STATUS))
             status_info = reader.topic(topics.CENTRING_STATUS)
             decoder = MessageDecoder([status_info])
-            recorded = cycle_decisions(decoder.decode(m) for m in reader.messages([topics.CENTRING_STATUS]))
+            status_msgs = list(reader.messages([topics.CENTRING_STATUS]))
+            recorded = cycle_decisions(decoder.decode(m) for m in status_msgs)
             bag_dir = reader.bag_dir
     except BagError as exc:
         raise ReplayError(str(exc)) from exc
     settings, notes = replay_settings(plan.node_settings, Path(bag_dir), overrides or {})
+    # the replayed centring reports every estimate it takes: the start below waits for exactly the recorded one
+    settings["centring"].setdefault("progress_period_steps", 1)
+    # the recorded centring was started just before its first status: the replay starts it at the same point of
+    # the stream, once everything before it has reached the two nodes
+    start_log_ns = min((m.log_time_ns for m in status_msgs), default=None)
+    raw_before = [k for m, k in zip(plan.messages, plan.steps, strict=True)
+                  if m.topic == "/pickup/raw" and k is not None and start_log_ns is not None
+                  and m.log_time_ns < start_log_ns]
     for note in notes:
         say(note)
     statuses: list = []
     with GraphJob(REPLAY_NODES, settings, run_dir, None, say) as job:
         node = job.node
         node.create_subscription(CentringStatus, topics.CENTRING_STATUS, statuses.append, qos.STATUS_QOS)
-        player = BagPlayer(node, plan, rate=0.0, expect=("centring",))
+        # the controller states reach the centring where the recording put them among the estimates
+        player = BagPlayer(node, plan, rate=0.0, expect=("centring",),
+                           sync_topics=tuple(t for t in RECORDED_TOPICS if t.endswith("controller_state")))
         # every replayed topic has a reader in the two nodes (the estimator's raw, the centring's states, both
         # nodes' /clock): none of the first messages may go out before it has matched
         job.wait_subscribed(list(player.publishers.values()))
@@ -117,9 +128,6 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
         client = node.create_client(Trigger, topics.CENTRE_SERVICE)
         if not job.spin_until(client.service_is_ready, 20.0):
             raise JobError("the centring node's start service did not appear")
-        future = client.call_async(Trigger.Request())
-        if not job.spin_until(future.done, 10.0) or not future.result().success:
-            raise JobError(f"the centring node did not start: {future.result().message if future.done() else ''}")
         say(f"replaying {len(plan.messages)} recorded messages ({plan.duration_ns * 1e-9:.1f} s) into the estimator "
             "and the centring")
         t0 = time.monotonic()
@@ -128,7 +136,21 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
             return any(s.state in (STATE_CENTRED, STATE_FAILED) for s in statuses)
 
         executor = job.session.executor
-        player.play(lambda timeout: executor.spin_once(timeout_sec=timeout), finished)
+
+        def spin_once(timeout: float) -> None:
+            executor.spin_once(timeout_sec=timeout)
+
+        # up to the recorded start: acknowledged by every reader (a reader that had not matched the player on its
+        # own side yet acknowledges only once it has) and taken in by the centring, then the start
+        player.play(spin_once, finished, before_log_ns=start_log_ns)
+        if not player.wait_for_acks(10.0):
+            raise JobError("the replayed messages before the recorded start were not acknowledged in 10 s")
+        if raw_before and not player.wait_taken("centring", raw_before[-1], spin_once, 20.0):
+            raise JobError(f"the centring did not take in the estimate of step {raw_before[-1]} in 20 s")
+        future = client.call_async(Trigger.Request())
+        if not job.spin_until(future.done, 10.0) or not future.result().success:
+            raise JobError(f"the centring node did not start: {future.result().message if future.done() else ''}")
+        player.play(spin_once, finished)
         # what the last samples lead to: the centring's answer to the end of the stream
         job.spin_until(finished, 5.0)
         wall_s = time.monotonic() - t0
