@@ -13,12 +13,9 @@ from __future__ import annotations
 import time
 
 from rclpy.duration import Duration
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from micropos_bag.playback import PlaybackPlan, StepPacer, wall_offset_s
 
-_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
-_DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": DurabilityPolicy.VOLATILE}
 #: the replay's pacing window (steps): the lock-step plant's own (micropos_bringup.graph.PACE_WINDOW_STEPS)
 PACE_WINDOW_STEPS = 50
 #: without a consumer to pace by (rate 0), wait for every reliable publisher's acknowledgements this often
@@ -27,13 +24,6 @@ ACK_EVERY = 200
 #: report lost to a late match would otherwise hold the replay for ever, since a consumer reports only what it
 #: takes in, and it takes in only what the player sends
 STALL_S = 0.5
-
-
-def _message_class(type_name: str):
-    import importlib
-
-    package, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 class BagPlayer:
@@ -49,6 +39,8 @@ class BagPlayer:
     def __init__(self, node, plan: PlaybackPlan, rate: float, expect: tuple[str, ...] = (),
                  sync_topics: tuple[str, ...] = ()) -> None:
         from micropos_common import qos, topics
+        from micropos_common.qos import keep_last
+        from micropos_common.raw_take import message_class
         from micropos_msgs.msg import Progress
 
         if not rate >= 0.0:
@@ -56,10 +48,8 @@ class BagPlayer:
         self.node, self.plan, self.rate = node, plan, rate
         self.publishers = {}
         for t in plan.topics:
-            profile = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=t.qos["depth"],
-                                 reliability=_RELIABILITY[t.qos["reliability"]],
-                                 durability=_DURABILITY[t.qos["durability"]])
-            self.publishers[t.name] = node.create_publisher(_message_class(t.type), t.name, profile)
+            profile = keep_last(t.qos["depth"], t.qos["reliability"], t.qos["durability"])
+            self.publishers[t.name] = node.create_publisher(message_class(t.type), t.name, profile)
         first = next((s for s in plan.steps if s is not None), 0)
         self.pacer = StepPacer(PACE_WINDOW_STEPS, expect, first)
         self._progress_sub = None
@@ -70,7 +60,6 @@ class BagPlayer:
                                                           qos.STREAM_QOS)
         self.expect = tuple(expect)
         self.published = 0
-        self.last_step: int | None = None    # the step of the last published message that has one
         self.sync_topics = frozenset(sync_topics)
         self._stream_step: int | None = None  # the step of the last published message not of a sync topic
         self._next = 0                       # index of the next message to publish
@@ -135,10 +124,8 @@ class BagPlayer:
                     self.wait_for_acks(1.0)
             self.publishers[msg.topic].publish(msg.data)
             self.published += 1
-            if step is not None:
-                self.last_step = step
-                if msg.topic not in self.sync_topics:
-                    self._stream_step = step
+            if step is not None and msg.topic not in self.sync_topics:
+                self._stream_step = step
             self._next += 1
             spin_once(0.0)
         return self.published

@@ -48,14 +48,12 @@ from micropos_common.lifeline import watch_from_start
 
 watch_from_start()  # first: the job's lifeline is watched while the rest of the node imports
 
-import importlib
 import sys
 import threading
 import time
 
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 from micropos_bag import BagWriteError, BagWriter
 from micropos_bag.metadata import parse_qos_profiles
@@ -74,13 +72,12 @@ from micropos_bag.recording import (
 from micropos_common.diagnostics import ERROR, Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
-from micropos_common.raw_take import TakenByAThread, never_called, take_waiting
+from micropos_common.qos import keep_last
+from micropos_common.raw_take import TakenByAThread, message_class, never_called, take_waiting
 
 POLL_S = 0.002
 """After a sweep that found nothing the recording thread sleeps this long (s): at 1 kHz steps a sweep takes about
 twenty messages; an idle sweep of 14 topics costs some 50 us, so idling costs about 2 % of a core."""
-_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
-_DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": DurabilityPolicy.VOLATILE}
 
 
 class _RecordingBag(BagWriter):
@@ -114,12 +111,6 @@ class _Topic:
         self.depth = 1
         self.single_publisher = True
         self.checked = True
-
-
-def _message_class(type_name: str):
-    """``pkg/msg/Type`` -> the generated Python class; ImportError/AttributeError if it is not installed."""
-    package, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 def _kind(type_name: str, msg_type) -> str:
@@ -234,7 +225,7 @@ class RecorderNode(Node):
 
     def _subscribe(self, name: str, type_name: str) -> None:
         try:
-            msg_type = _message_class(type_name)
+            msg_type = message_class(type_name)
         except (ImportError, AttributeError, ValueError) as exc:
             self.refused.add(name)
             self.diag.reject("topic not recorded", f"{name}: type {type_name} is not installed here ({exc})")
@@ -249,8 +240,7 @@ class RecorderNode(Node):
             self.diag.reject("topic not recorded", str(exc))
             return
         q = subscription_qos(offered, self.queue_depth)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=q["depth"],
-                         reliability=_RELIABILITY[q["reliability"]], durability=_DURABILITY[q["durability"]])
+        qos = keep_last(q["depth"], q["reliability"], q["durability"])
         topic = _Topic(name, type_name, msg_type, _kind(type_name, msg_type))
         topic.single_publisher = len(infos) <= 1
         topic.depth = q["depth"]

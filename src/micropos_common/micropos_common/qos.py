@@ -32,3 +32,15 @@ CLOCK_QOS = QoSProfile(
 DIAGNOSTICS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=100,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+
+
+_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
+_DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": DurabilityPolicy.VOLATILE}
+
+
+def keep_last(depth: int, reliability: str, durability: str) -> QoSProfile:
+    """A keep-last profile from the policies in rosbag2's spelling (``reliable``/``best_effort``,
+    ``volatile``/``transient_local``), as the recorder, the live view and the bag player choose them from the
+    publishers' offers; KeyError for another spelling."""
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=depth, reliability=_RELIABILITY[reliability],
+                      durability=_DURABILITY[durability])

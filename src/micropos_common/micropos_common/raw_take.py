@@ -13,7 +13,16 @@ is not warned about. (The EventsExecutor does not honour such a group: these nod
 
 from __future__ import annotations
 
+import importlib
+
 from rclpy.callback_groups import CallbackGroup
+
+
+def message_class(type_name: str):
+    """``pkg/msg/Type`` -> the generated Python class of a raw endpoint; ImportError/AttributeError if it is not
+    installed, ValueError if the name has not three parts."""
+    package, kind, name = type_name.split("/")
+    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 class TakenByAThread(CallbackGroup):

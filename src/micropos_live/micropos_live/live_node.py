@@ -41,7 +41,6 @@ from micropos_common.lifeline import watch_from_start
 
 watch_from_start()  # first: the job's lifeline is watched while the rest of the node imports
 
-import importlib
 import os
 import sys
 import threading
@@ -52,7 +51,7 @@ import foxglove
 from foxglove.websocket import ServerListener
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile
 
 from micropos_bag.metadata import parse_qos_profiles
 from micropos_bag.recording import RecorderConfigError, check_topic_names, is_wanted, subscription_qos
@@ -60,13 +59,12 @@ from micropos_bag.schema import MessageDefinitionError, MessageDefinitionSource
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
-from micropos_common.raw_take import TakenByAThread, never_called, take_waiting
+from micropos_common.qos import keep_last
+from micropos_common.raw_take import TakenByAThread, message_class, never_called, take_waiting
 from micropos_live.watchers import Watchers
 
 IDLE_S = 0.002
 """The serving thread sleeps this long (s) after a sweep that found nothing."""
-_RELIABILITY = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
-_DURABILITY = {"transient_local": DurabilityPolicy.TRANSIENT_LOCAL, "volatile": DurabilityPolicy.VOLATILE}
 
 
 class _Listener(ServerListener):
@@ -93,11 +91,6 @@ class _Served:
         self.name, self.type_name, self.msg_type, self.channel, self.qos = name, type_name, msg_type, channel, qos
         self.depth = qos.depth
         self.sub = None
-
-
-def _message_class(type_name: str):
-    package, kind, name = type_name.split("/")
-    return getattr(importlib.import_module(f"{package}.{kind}"), name)
 
 
 class LiveNode(Node):
@@ -181,7 +174,7 @@ class LiveNode(Node):
 
     def _advertise(self, name: str, type_name: str, infos) -> None:
         try:
-            msg_type = _message_class(type_name)
+            msg_type = message_class(type_name)
             text = self.definitions.definition(type_name)
         except (ImportError, AttributeError, ValueError, MessageDefinitionError) as exc:
             self.refused.add(name)
@@ -191,9 +184,8 @@ class LiveNode(Node):
         # sampled: only the latest message is kept (the publishers' depth does not matter to a view), and the reader
         # is best effort: a reliable one makes every publisher track and acknowledge each 1 kHz message for it
         sampled = bool(self.sample_period_s)
-        qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1 if sampled else q["depth"],
-                         reliability=ReliabilityPolicy.BEST_EFFORT if sampled else _RELIABILITY[q["reliability"]],
-                         durability=_DURABILITY[q["durability"]])
+        qos = keep_last(1 if sampled else q["depth"], "best_effort" if sampled else q["reliability"],
+                        q["durability"])
         schema = foxglove.Schema(name=type_name, encoding="ros2msg", data=text.encode("utf-8"))
         channel = foxglove.Channel(name, schema=schema, message_encoding="cdr", context=self.fox_context)
         self.served[name] = _Served(name, type_name, msg_type, channel, qos)

@@ -108,9 +108,9 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
     # the recorded centring was started just before its first status: the replay starts it at the same point of
     # the stream, once everything before it has reached the two nodes
     start_log_ns = min((m.log_time_ns for m in status_msgs), default=None)
-    raw_before = [k for m, k in zip(plan.messages, plan.steps, strict=True)
-                  if m.topic == "/pickup/raw" and k is not None and start_log_ns is not None
-                  and m.log_time_ns < start_log_ns]
+    last_raw_before = max((k for m, k in zip(plan.messages, plan.steps, strict=True)
+                           if m.topic == "/pickup/raw" and k is not None and start_log_ns is not None
+                           and m.log_time_ns < start_log_ns), default=None)
     for note in notes:
         say(note)
     statuses: list = []
@@ -123,7 +123,12 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
         # every replayed topic has a reader in the two nodes (the estimator's raw, the centring's states, both
         # nodes' /clock): none of the first messages may go out before it has matched
         job.wait_subscribed(list(player.publishers.values()))
-        if not player.wait_for_consumers(lambda timeout: job.session.executor.spin_once(timeout_sec=timeout), 20.0):
+        executor = job.session.executor
+
+        def spin_once(timeout: float) -> None:
+            executor.spin_once(timeout_sec=timeout)
+
+        if not player.wait_for_consumers(spin_once, 20.0):
             raise JobError("the centring's /plant/progress did not reach the replay in 20 s")
         client = node.create_client(Trigger, topics.CENTRE_SERVICE)
         if not job.spin_until(client.service_is_ready, 20.0):
@@ -135,18 +140,13 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
         def finished() -> bool:
             return any(s.state in (STATE_CENTRED, STATE_FAILED) for s in statuses)
 
-        executor = job.session.executor
-
-        def spin_once(timeout: float) -> None:
-            executor.spin_once(timeout_sec=timeout)
-
         # up to the recorded start: acknowledged by every reader (a reader that had not matched the player on its
         # own side yet acknowledges only once it has) and taken in by the centring, then the start
         player.play(spin_once, finished, before_log_ns=start_log_ns)
         if not player.wait_for_acks(10.0):
             raise JobError("the replayed messages before the recorded start were not acknowledged in 10 s")
-        if raw_before and not player.wait_taken("centring", raw_before[-1], spin_once, 20.0):
-            raise JobError(f"the centring did not take in the estimate of step {raw_before[-1]} in 20 s")
+        if last_raw_before is not None and not player.wait_taken("centring", last_raw_before, spin_once, 20.0):
+            raise JobError(f"the centring did not take in the estimate of step {last_raw_before} in 20 s")
         future = client.call_async(Trigger.Request())
         if not job.spin_until(future.done, 10.0) or not future.result().success:
             raise JobError(f"the centring node did not start: {future.result().message if future.done() else ''}")
