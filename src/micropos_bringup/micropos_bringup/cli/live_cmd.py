@@ -46,8 +46,9 @@ def add_parser(sub) -> None:
     p.add_argument("--domain", type=int, default=None, metavar="ID",
                    help="ROS domain of the graph (default: ROS_DOMAIN_ID, else 0)")
     p.add_argument("--topics", default="", metavar="T[,T]", help="serve only these topics (default: all)")
-    p.add_argument("--max-rate-hz", type=float, default=0.0,
-                   help="at most this many messages per second per channel (default 0: every message)")
+    p.add_argument("--max-rate-hz", type=float, default=None,
+                   help="the newest message of each channel this many times a second (default: the node's, 50); "
+                        "0 serves every message")
     p.add_argument("--layout", action="store_true",
                    help="print the Foxglove layout of the live view (docs/foxglove_layout.json) and exit")
     p.set_defaults(func=run)
@@ -66,7 +67,9 @@ def run(args) -> int:
         LiveView(port=args.port, host=args.host)
         if args.domain is not None and not 0 <= args.domain <= 232:
             raise ValueError(f"--domain {args.domain}: a ROS domain ID in [0, 232]")
-        overrides = {"host": args.host, "port": args.port, "max_rate_hz": float(args.max_rate_hz)}
+        overrides = {"host": args.host, "port": args.port}
+        if args.max_rate_hz is not None:
+            overrides["max_rate_hz"] = float(args.max_rate_hz)
         topics = [t.strip() for t in args.topics.split(",") if t.strip()]
         argv, env = node_command("live", overrides)
     except (ValueError, FileNotFoundError) as exc:

@@ -59,15 +59,19 @@ class LiveView:
 LIVE_START_TIMEOUT_S = 20.0
 
 
+#: nodes whose timers are on the wall clock and that have no use for /clock: the live view
+WALL_CLOCK_NODES = ("live",)
+
+
 def lock_step_overrides(nodes: tuple[str, ...], overrides: dict[str, dict]) -> dict[str, dict]:
     """``overrides`` plus the lock-step rule: every node but the plant follows the plant's /clock.
 
-    ``use_sim_time: true`` for each node of ``nodes`` other than ``plant``, unless ``overrides`` set it.
-    Returns a new dict; the input is not changed.
+    ``use_sim_time: true`` for each node of ``nodes`` other than ``plant`` and the wall-clock nodes
+    (:data:`WALL_CLOCK_NODES`), unless ``overrides`` set it. Returns a new dict; the input is not changed.
     """
     out = {k: dict(v) for k, v in overrides.items()}
     for name in nodes:
-        if name != "plant":
+        if name != "plant" and name not in WALL_CLOCK_NODES:
             out.setdefault(name, {}).setdefault("use_sim_time", True)
     return out
 
@@ -149,17 +153,16 @@ class GraphJob:
         if live is not None:
             nodes = (*nodes, "live") if "live" not in nodes else nodes
             self._live_port_file.unlink(missing_ok=True)
-            # the live node's timers are on the wall clock: it has no use for /clock (one subscription fewer)
-            overrides.setdefault("live", {}).update(host=live.host, port=live.port, use_sim_time=False,
+            overrides.setdefault("live", {}).update(host=live.host, port=live.port,
                                                     port_file=str(self._live_port_file))
         if bag_dir is not None:
             nodes = (*nodes, "recorder") if "recorder" not in nodes else nodes
+        stepped = lock_step_overrides(nodes, overrides)
+        if bag_dir is not None:
             # the bag says how the job started each node (micropos_node_settings): a replay starts them the same way
-            settings = {n: p for n, p in lock_step_overrides(nodes, overrides).items()
-                        if n in nodes and n not in ("recorder", "live")}
-            overrides.setdefault("recorder", {}).update(bag_dir=str(bag_dir),
-                                                        node_settings=json.dumps(settings, sort_keys=True))
-        self.specs: list[NodeSpec] = graph(nodes, lock_step_overrides(nodes, overrides))
+            settings = {n: p for n, p in stepped.items() if n in nodes and n not in ("recorder", "live")}
+            stepped["recorder"].update(bag_dir=str(bag_dir), node_settings=json.dumps(settings, sort_keys=True))
+        self.specs: list[NodeSpec] = graph(nodes, stepped)
         self._domain_lock = None
         domain = None
         if not os.environ.get("ROS_DOMAIN_ID") and not external:
