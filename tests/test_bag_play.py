@@ -47,6 +47,23 @@ def test_the_pacer_holds_a_step_until_every_consumer_is_within_the_window():
         StepPacer(0)
 
 
+def test_a_split_at_a_step_puts_every_input_up_to_it_first_and_keeps_log_order_within_each_part():
+    from micropos_bag.playback import PlaybackPlan, split_at_step
+    from micropos_bag.reader import BagMessage
+
+    # log order as a recorder taking its topics by turns writes it: raw 3 and 4 before the states of 2 and 3
+    logged = [("/clock", None), ("/pickup/raw", 1), ("/pickup/raw", 2), ("/pickup/raw", 3), ("/clock", None),
+              ("/pickup/raw", 4), ("/state", 2), ("/state", 3), ("/clock", None), ("/pickup/raw", 5)]
+    msgs = [BagMessage(topic, f"t/{topic}", i, i, i, bytes([i])) for i, (topic, _) in enumerate(logged)]
+    plan = PlaybackPlan([], msgs, [k for _, k in logged], None)
+    split, n = split_at_step(plan, 3)
+    assert [m.log_time_ns for m in split.messages[:n]] == [0, 1, 2, 3, 4, 6, 7]
+    assert [m.log_time_ns for m in split.messages[n:]] == [5, 8, 9]
+    assert sorted(m.log_time_ns for m in split.messages) == list(range(len(logged)))   # nothing lost or doubled
+    assert split.steps == [plan.steps[m.log_time_ns] for m in split.messages]
+    assert split_at_step(plan, 0)[1] == 0 and split_at_step(plan, 99)[1] == len(logged)
+
+
 def _write_bag(path, steps: int, period_ns: int) -> list[bytes]:
     from rclpy.serialization import serialize_message
 

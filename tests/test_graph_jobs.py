@@ -113,6 +113,9 @@ def test_replay_of_the_recorded_centring_agrees_on_its_first_revolution_and_show
     recorded = _recorded_decisions(bag)
     assert len(recorded) == summary["cycles"]
     same = run_centring_replay(bag, tmp_path / "same")
+    # started where the recorded centring was: at the same step of its inputs (the recorder may log the start
+    # status some steps late, and a start a few steps off measures another revolution)
+    assert same["recorded_start_step"] is not None and same["start_step"] == same["recorded_start_step"], same
     assert same["recorded_first_cycle_eccentricity_m"] == recorded[0]
     assert abs(same["first_cycle_difference_m"]) <= 1e-9, same["cycles"][0]
     assert same["node_settings"]["pickup_estimator"]["spindle_rpm"] == 30.0     # as the recording job set it

@@ -55,6 +55,19 @@ class PlaybackPlan:
         return self.messages[-1].log_time_ns - self.messages[0].log_time_ns if self.messages else 0
 
 
+def split_at_step(plan: PlaybackPlan, step: int) -> tuple[PlaybackPlan, int]:
+    """The plan reordered so that its first ``n`` messages are those up to ``step``, and ``n``: every message with a
+    plant step <= ``step`` and every one without a step (/clock) logged before the last of them, in log order;
+    then the rest in log order. A message of a later step logged before one of ``step`` (the recorder takes its
+    topics by turns) moves behind it: after the first ``n`` messages a consumer has taken in exactly the inputs of
+    steps <= ``step``, however the recorder interleaved them."""
+    last = max((i for i, k in enumerate(plan.steps) if k is not None and k <= step), default=-1)
+    head = [i for i in range(last + 1) if plan.steps[i] is None or plan.steps[i] <= step]
+    order = head + [i for i in range(len(plan.messages)) if i > last or (plan.steps[i] or 0) > step]
+    return (PlaybackPlan(plan.topics, [plan.messages[i] for i in order], [plan.steps[i] for i in order],
+                         plan.node_settings), len(head))
+
+
 def play_qos(offered_qos_profiles: str) -> dict:
     """The QoS to republish a topic with, from its recorded ``offered_qos_profiles`` (the first publisher's)."""
     try:

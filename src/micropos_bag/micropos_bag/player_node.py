@@ -92,10 +92,10 @@ class BagPlayer:
                 return lonely
             spin_once(0.05)
 
-    def play(self, spin_once, should_stop=lambda: False, before_log_ns: int | None = None) -> int:
-        """Publish the plan from where the last call stopped to its end, or to the first message logged at or
-        after ``before_log_ns`` (``spin_once(timeout_s)`` spins the node); the number published in all. The
-        timing of ``rate`` > 0 counts from the first call."""
+    def play(self, spin_once, should_stop=lambda: False, before_index: int | None = None) -> int:
+        """Publish the plan from where the last call stopped to its end, or up to message ``before_index``
+        (excluded; ``spin_once(timeout_s)`` spins the node); the number published in all. The timing of ``rate``
+        > 0 counts from the first call."""
         msgs, steps = self.plan.messages, self.plan.steps
         if not msgs:
             return 0
@@ -104,7 +104,7 @@ class BagPlayer:
         first = msgs[0].log_time_ns
         while self._next < len(msgs):
             msg, step = msgs[self._next], steps[self._next]
-            if should_stop() or (before_log_ns is not None and msg.log_time_ns >= before_log_ns):
+            if should_stop() or (before_index is not None and self._next >= before_index):
                 break
             if self.rate > 0:
                 due = self._t0 + wall_offset_s(msg.log_time_ns, first, self.rate)

@@ -9,6 +9,9 @@ uint8 STATE_PAUSED = 5      # estimator silent: waiting for it to come back
 uint8 STATE_COARSE = 6      # pick-up over range: taking a coarse step
 
 std_msgs/Header header          # stamp: simulated time (s)
+# the newest plant step among the inputs taken when this was said (estimates and controller states): where in
+# the streams the centring stood (a replay starts its centring at the recorded start's step)
+uint64 step
 uint32 cycle                    # measure-move cycle number, 1 for the first measurement
 uint8 state                     # STATE_*
 float64 eccentricity_x          # measured part-centre offset from the spindle axis, x (m), spindle frame

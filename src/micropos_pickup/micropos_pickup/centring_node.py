@@ -220,6 +220,7 @@ class CentringNode(Node):
     def publish_status(self, s: Status) -> None:
         msg = CentringStatus()
         msg.header.stamp = self.get_clock().now().to_msg()
+        msg.step = max(int(s.step), 0)
         msg.cycle = s.cycle
         msg.state = s.state
         msg.eccentricity_x, msg.eccentricity_y, msg.eccentricity = s.eccentricity_x, s.eccentricity_y, s.eccentricity

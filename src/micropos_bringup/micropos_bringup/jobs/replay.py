@@ -84,7 +84,7 @@ def replay_settings(node_settings: dict | None, bag_dir: Path, overrides: dict[s
 def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | None = None, progress=None) -> dict:
     from std_srvs.srv import Trigger
 
-    from micropos_bag.playback import playback_plan
+    from micropos_bag.playback import playback_plan, split_at_step
     from micropos_bag.player_node import BagPlayer
     from micropos_bag.reader import BagError, BagReader, MessageDecoder
     from micropos_common import qos, topics
@@ -98,19 +98,29 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
             status_info = reader.topic(topics.CENTRING_STATUS)
             decoder = MessageDecoder([status_info])
             status_msgs = list(reader.messages([topics.CENTRING_STATUS]))
-            recorded = cycle_decisions(decoder.decode(m) for m in status_msgs)
+            decoded = [decoder.decode(m) for m in status_msgs]
+            recorded = cycle_decisions(decoded)
             bag_dir = reader.bag_dir
     except BagError as exc:
         raise ReplayError(str(exc)) from exc
     settings, notes = replay_settings(plan.node_settings, Path(bag_dir), overrides or {})
     # the replayed centring reports every estimate it takes: the start below waits for exactly the recorded one
     settings["centring"].setdefault("progress_period_steps", 1)
-    # the recorded centring was started just before its first status: the replay starts it at the same point of
-    # the stream, once everything before it has reached the two nodes
-    start_log_ns = min((m.log_time_ns for m in status_msgs), default=None)
-    last_raw_before = max((k for m, k in zip(plan.messages, plan.steps, strict=True)
-                           if m.topic == "/pickup/raw" and k is not None and start_log_ns is not None
-                           and m.log_time_ns < start_log_ns), default=None)
+    # The recorded centring said its first status ("started") when it stood at step recorded_start_step of its
+    # inputs: the replay starts it once it has taken in exactly the inputs up to that step. Its first revolution
+    # is timed from the first controller state after the start, so a start a few steps off measures another
+    # revolution, which may run into the recorded move. Bags from before the status carried its step: the start
+    # goes where the recorder logged that status, which may be some steps late.
+    recorded_start_step = int(decoded[0].step) if decoded and hasattr(decoded[0], "step") else None
+    if recorded_start_step is not None:
+        plan, n_before = split_at_step(plan, recorded_start_step)
+    else:
+        notes.append("the bag's centring statuses carry no step (recorded before they did): the replay starts the "
+                     "centring where the recorder logged its first status, which may shift the first revolution")
+        start_log_ns = status_msgs[0].log_time_ns if status_msgs else plan.messages[-1].log_time_ns + 1
+        n_before = sum(1 for m in plan.messages if m.log_time_ns < start_log_ns)
+    last_raw_before = max((k for m, k in zip(plan.messages[:n_before], plan.steps[:n_before], strict=True)
+                           if m.topic == "/pickup/raw" and k is not None), default=None)
     for note in notes:
         say(note)
     statuses: list = []
@@ -142,7 +152,7 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
 
         # up to the recorded start: acknowledged by every reader (a reader that had not matched the player on its
         # own side yet acknowledges only once it has) and taken in by the centring, then the start
-        player.play(spin_once, finished, before_log_ns=start_log_ns)
+        player.play(spin_once, finished, before_index=n_before)
         if not player.wait_for_acks(10.0):
             raise JobError("the replayed messages before the recorded start were not acknowledged in 10 s")
         if last_raw_before is not None and not player.wait_taken("centring", last_raw_before, spin_once, 20.0):
@@ -170,10 +180,13 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
             row["difference_m"] = replayed[i]["eccentricity_m"] - recorded[i]["eccentricity_m"]
         cycles.append(row)
     first = cycles[0] if cycles else {}
-    return {"bag": str(bag), "first_cycle_eccentricity_m": first.get("eccentricity_m", math.nan),
+    return {"bag": str(bag), "recorded_start_step": recorded_start_step,
+            "start_step": int(statuses[0].step) if statuses else None,
+            "first_cycle_eccentricity_m": first.get("eccentricity_m", math.nan),
             "recorded_first_cycle_eccentricity_m": first.get("recorded_eccentricity_m", math.nan),
             "first_cycle_difference_m": first.get("difference_m", math.nan), "cycles": cycles,
             "node_settings": settings, "notes": notes, "messages_replayed": player.published, "wall_time_s": wall_s,
             "pacing_stalls": player.stalls,
-            "statuses": [{"sim_time_s": st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec, "cycle": int(st.cycle),
-                          "state": int(st.state), "message": str(st.message)} for st in statuses]}
+            "statuses": [{"sim_time_s": st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec, "step": int(st.step),
+                          "cycle": int(st.cycle), "state": int(st.state), "message": str(st.message)}
+                         for st in statuses]}
