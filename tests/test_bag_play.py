@@ -61,7 +61,7 @@ def test_a_split_at_a_step_puts_every_input_up_to_it_first_and_keeps_log_order_w
     assert [m.log_time_ns for m in split.messages[n:]] == [5, 8, 9]
     assert sorted(m.log_time_ns for m in split.messages) == list(range(len(logged)))   # nothing lost or doubled
     assert split.steps == [plan.steps[m.log_time_ns] for m in split.messages]
-    assert split_at_step(plan, 0)[1] == 0 and split_at_step(plan, 99)[1] == len(logged)
+    assert split_at_step(plan, -1)[1] == 0 and split_at_step(plan, 99)[1] == len(logged)   # none taken; all
 
 
 def _write_bag(path, steps: int, period_ns: int) -> list[bytes]:

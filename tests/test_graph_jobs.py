@@ -86,6 +86,39 @@ def test_centring_through_the_graph(recorded_centring):
     assert summary["law_compute_p99_s"] == max(by_axis[a]["law_compute_p99_s"] for a in ("x", "y"))
 
 
+def test_the_centring_run_starts_once_its_consumers_hear_the_plant_and_none_loses_the_first_samples(
+        recorded_centring):
+    """Read back with rosbags: the estimator answered every pick-up sample from the run's first, and the plant
+    never ran on without a consumer (before the READY handshake the estimator's reader matched the plant late in
+    most runs, lost steps 0-50, and the plant waited 2 s for the centring, then ran unpaced)."""
+    from rosbags.rosbag2 import Reader
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    summary, bag = recorded_centring
+    store = get_typestore(Stores.EMPTY)
+    steps: dict[str, list[int]] = {"/pickup/raw": [], "/pickup/estimate": []}
+    faults = []
+    with Reader(bag) as reader:
+        conns = [c for c in reader.connections if c.topic in (*steps, "/diagnostics")]
+        for conn in conns:
+            store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
+        for conn, _, raw in reader.messages(connections=conns):
+            msg = store.deserialize_cdr(raw, conn.msgtype)
+            if conn.topic == "/diagnostics":
+                faults += [st.name for st in msg.status if "progress missing" in st.name
+                           or "readers not matched" in st.name]
+            else:
+                steps[conn.topic].append(int(msg.step))
+    raw, est = steps["/pickup/raw"], steps["/pickup/estimate"]
+    # every sample once, from step 0 (in log-time order a repaired sample may come after the next one)
+    for name, got in (("raw", raw), ("estimates", est)):
+        missing = sorted(set(range(max(got) + 1)) - set(got))
+        assert sorted(got) == list(range(len(got))), (name, min(got), len(got), len(set(got)), missing[:10])
+    assert len(est) >= summary["final_step"]
+    assert faults == []
+    assert summary["max_estimator_lag_steps"] <= 100
+
+
 def _recorded_decisions(bag):
     """The recorded centring's eccentricity per measured revolution, read with rosbags (not our reader)."""
     from rosbags.rosbag2 import Reader
@@ -113,11 +146,13 @@ def test_replay_of_the_recorded_centring_agrees_on_its_first_revolution_and_show
     recorded = _recorded_decisions(bag)
     assert len(recorded) == summary["cycles"]
     same = run_centring_replay(bag, tmp_path / "same")
-    # started where the recorded centring was: at the same step of its inputs (the recorder may log the start
-    # status some steps late, and a start a few steps off measures another revolution)
-    assert same["recorded_start_step"] is not None and same["start_step"] == same["recorded_start_step"], same
+    # started where the recorded centring was: with the same steps of its inputs taken in (the recorder may log
+    # the start status some steps late, and a start one controller state off measures another revolution)
+    assert same["recorded_start_steps_taken"] is not None, same["notes"]
+    assert same["start_steps_taken"] == same["recorded_start_steps_taken"], same["statuses"][:2]
     assert same["recorded_first_cycle_eccentricity_m"] == recorded[0]
-    assert abs(same["first_cycle_difference_m"]) <= 1e-9, same["cycles"][0]
+    said = [(st["steps_taken"], st["state"], st["message"][:90]) for st in same["statuses"][:6]]
+    assert abs(same["first_cycle_difference_m"]) <= 1e-9, (said, same["pacing_stalls"])
     assert same["node_settings"]["pickup_estimator"]["spindle_rpm"] == 30.0     # as the recording job set it
     assert [c.get("recorded_eccentricity_m") for c in same["cycles"]] == recorded
     other = run_centring_replay(bag, tmp_path / "other", {"pickup_estimator": {"preset": "paper"}})

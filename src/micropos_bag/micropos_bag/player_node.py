@@ -67,7 +67,12 @@ class BagPlayer:
         self._since_ack = 0
 
     def _on_progress(self, msg) -> None:
-        self.pacer.report(msg.consumer, msg.step)
+        if msg.step == msg.READY:        # its inputs have matched: nothing taken in yet
+            return
+        if msg.step == msg.WITHDRAW:
+            self.pacer.withdraw(msg.consumer)
+        else:
+            self.pacer.report(msg.consumer, msg.step)
         self._last_report = time.monotonic()
 
     def wait_for_consumers(self, spin_once, timeout_s: float) -> bool:

@@ -19,6 +19,8 @@ OPTIONAL_NODE_NAMES = ("live",)
 #: how far (steps) a paced plant may run ahead of the slowest consumer reporting on /plant/progress; the centring
 #: reports every 10 estimates, so the lag it sees stays below 60 steps (issue 12 asks for at most 100)
 PACE_WINDOW_STEPS = 50
+#: the consumers of the plant's streams that pace it in a centring graph, in the order the samples reach them
+PACED_CONSUMERS = ("pickup_estimator", "centring")
 
 
 @dataclass(frozen=True)
@@ -88,7 +90,8 @@ def graph(nodes: tuple[str, ...] = NODE_NAMES, overrides: dict[str, dict] | None
     # With a centring node, the plant runs at most PACE_WINDOW_STEPS ahead of the estimates it has taken in (and of
     # any other consumer reporting on /plant/progress, e.g. the job): they are not in the handshake, and would
     # otherwise fall behind.
-    # Any job may report too (the step job does, for its truth). The centring is waited for from a run's first step.
+    # Any job may report too (the step job does, for its truth). The estimator and the centring are waited for from
+    # a run's first step, and the first step waits until they say their inputs have matched (READY).
     plant_over = overrides.get("plant", {})
     paced = (plant_over.get("mode", "lock-step") == "lock-step"
              and plant_over.get("pace_window_steps", PACE_WINDOW_STEPS) > 0)
@@ -96,11 +99,12 @@ def graph(nodes: tuple[str, ...] = NODE_NAMES, overrides: dict[str, dict] | None
         plant = specs["plant"]
         pacing = {"pace_window_steps": PACE_WINDOW_STEPS}
         if "centring" in nodes:
-            pacing["pace_consumers"] = "centring"
+            consumers = [n for n in PACED_CONSUMERS if n in nodes]
+            pacing["pace_consumers"] = ",".join(consumers)
             specs["plant"] = NodeSpec(**{**plant.__dict__, "subscribes": (*plant.subscribes, topics.PLANT_PROGRESS)})
-            centring = specs["centring"]
-            specs["centring"] = NodeSpec(**{**centring.__dict__,
-                                            "publishes": (*centring.publishes, topics.PLANT_PROGRESS)})
+            for name in consumers:
+                spec = specs[name]
+                specs[name] = NodeSpec(**{**spec.__dict__, "publishes": (*spec.publishes, topics.PLANT_PROGRESS)})
         plant = specs["plant"]
         specs["plant"] = NodeSpec(**{**plant.__dict__, "parameters": {**plant.parameters, **pacing}})
     # A recording recorder subscribes to everything the others publish: the runner then waits for it too, and a

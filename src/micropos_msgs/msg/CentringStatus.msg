@@ -9,9 +9,10 @@ uint8 STATE_PAUSED = 5      # estimator silent: waiting for it to come back
 uint8 STATE_COARSE = 6      # pick-up over range: taking a coarse step
 
 std_msgs/Header header          # stamp: simulated time (s)
-# the newest plant step among the inputs taken when this was said (estimates and controller states): where in
-# the streams the centring stood (a replay starts its centring at the recorded start's step)
-uint64 step
+# where in the plant's streams the centring stood when it said this: the number of steps whose inputs it had
+# taken in (estimates, controller states), i.e. the newest input's step + 1, 0 before any (a replay starts its
+# centring where the recorded one started)
+uint64 steps_taken
 uint32 cycle                    # measure-move cycle number, 1 for the first measurement
 uint8 state                     # STATE_*
 float64 eccentricity_x          # measured part-centre offset from the spindle axis, x (m), spindle frame

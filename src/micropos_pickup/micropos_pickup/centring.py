@@ -128,6 +128,7 @@ class Status:
     """The fields of micropos_msgs/CentringStatus (m, except ``cycle``, ``state``, ``message``)."""
 
     step: int
+    steps_taken: int           # plant steps whose inputs had been taken in: newest input step + 1, 0 before any
     cycle: int
     state: int
     eccentricity_x: float      # measured part-centre offset e_t, x (m): see the module docstring for frames
@@ -301,6 +302,7 @@ class CentringController:
         self._phase = _IDLE
         self._state = STATE_IDLE
         self._now = 0
+        self._steps_taken = 0      # plant steps whose inputs have been taken in: newest input step + 1 (0: none)
         self._newest_estimate_step: int | None = None   # across runs: the lag is the estimator's, not the run's
         self._reset_run()
 
@@ -347,7 +349,8 @@ class CentringController:
         ex, ey = self._last_e
         fit = self._last_fit
         sx, sy = self._set_point_report()
-        return Status(step=self._now, cycle=self._cycle, state=state, eccentricity_x=ex, eccentricity_y=ey,
+        return Status(step=self._now, steps_taken=self._steps_taken, cycle=self._cycle, state=state,
+                      eccentricity_x=ex, eccentricity_y=ey,
                       eccentricity=math.hypot(ex, ey), tolerance=self.tolerance_m,
                       fit_residual_rms=fit.residual_rms if fit else math.nan,
                       mean_radius=fit.mean_deflection if fit else math.nan,
@@ -420,6 +423,7 @@ class CentringController:
         track.gap = step - track.step if track.step is not None else 0
         track.step, track.reference, track.position, track.mode, track.fault = step, reference, position, mode, fault
         self._now = max(self._now, step)
+        self._steps_taken = self._now + 1
         if self.running and self._newest_estimate_step is not None:
             self.max_estimator_lag_steps = max(self.max_estimator_lag_steps, step - self._newest_estimate_step)
         if self._phase_start is None:
@@ -510,6 +514,7 @@ class CentringController:
         self._last_feed_step = step
         self._newest_estimate_step = step
         self._now = max(self._now, step)
+        self._steps_taken = self._now + 1
         if self._phase_start is None:
             self._phase_start = self._now
         out: list = []

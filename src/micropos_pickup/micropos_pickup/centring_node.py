@@ -78,6 +78,7 @@ class CentringNode(Node):
             self.create_subscription(ControllerState, topics.controller_state_topic(a),
                                      lambda msg, a=a: self.on_controller_state(a, msg), qos.STREAM_QOS)
             for a in topics.AXES]
+        self.progress.announce_when_matched([self.estimate_sub, *self.state_subs])
         self.start_srv = self.create_service(Trigger, topics.CENTRE_SERVICE, self.on_start)
         self._done_future: Future | None = None
         self._idle_reference: dict[str, float] = {}
@@ -220,7 +221,7 @@ class CentringNode(Node):
     def publish_status(self, s: Status) -> None:
         msg = CentringStatus()
         msg.header.stamp = self.get_clock().now().to_msg()
-        msg.step = max(int(s.step), 0)
+        msg.steps_taken = int(s.steps_taken)
         msg.cycle = s.cycle
         msg.state = s.state
         msg.eccentricity_x, msg.eccentricity_y, msg.eccentricity = s.eccentricity_x, s.eccentricity_y, s.eccentricity

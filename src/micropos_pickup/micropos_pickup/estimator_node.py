@@ -3,7 +3,10 @@
 Subscribes to ``/pickup/raw``; publishes one ``/pickup/estimate`` per raw sample (the filter of
 :mod:`micropos_pickup.estimator`, built on the plant's own pick-up arm model); over-range, NaN and
 out-of-order samples are skipped (predict only, ``valid`` false) and reported on ``/diagnostics``; so is, under
-simulated time, a sample whose step is far ahead of the node's clock (no estimate for it).
+simulated time, a sample whose step is far ahead of the node's clock (no estimate for it). It reports on
+``/plant/progress`` (micropos_msgs/Progress): READY once its raw subscription has matched the plant, then the
+newest sample taken every 10 steps, so that a paced plant neither starts before it can hear the samples nor runs
+more than its window ahead of it.
 """
 
 from __future__ import annotations
@@ -22,6 +25,7 @@ from micropos_common import qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
+from micropos_common.progress import ProgressReporter
 from micropos_common.step_clock import StepClock
 from micropos_msgs.msg import PickupEstimate, PickupSample
 from micropos_pickup.estimator import SKIP_OUT_OF_ORDER, PickupEstimator
@@ -50,6 +54,9 @@ class EstimatorNode(Node):
         self.step_clock = StepClock(self, self.params.sample_period_s)
         self.estimate_pub = self.create_publisher(PickupEstimate, topics.PICKUP_ESTIMATE, qos.STREAM_QOS)
         self.raw_sub = self.create_subscription(PickupSample, topics.PICKUP_RAW, self.on_raw, qos.STREAM_QOS)
+        # a consumer of the plant's samples: a paced plant waits for it (its inputs matched, its samples taken in)
+        self.progress = ProgressReporter(self)
+        self.progress.announce_when_matched([self.raw_sub])
 
     def _on_parameters(self, params) -> SetParametersResult:
         for param in params:
@@ -85,6 +92,7 @@ class EstimatorNode(Node):
         est.valid = out.valid
         est.over_range = bool(msg.over_range)
         self.estimate_pub.publish(est)
+        self.progress.taken(msg.step)
 
 
 def main(args=None) -> int:

@@ -24,9 +24,13 @@ does not publish step k before every consumer it has heard from on ``/plant/prog
 the centring node, a job collecting the streams, a test) has reported step k - N or later. They are not in the
 handshake, and on a busy machine they used to fall seconds behind (the centring then paused, "no pick-up
 estimate"; a job's keep-last queues dropped samples): with the window no consumer falls more than N steps plus
-its reporting period behind, by design. The consumers named in ``pace_consumers`` (the graph names the centring)
-are waited for from the first step of a run, as if they had reported the run's first step; any other consumer
-from its first report on. A consumer still behind after ``command_timeout_s`` of wall time is taken as absent
+its reporting period behind, by design. The consumers named in ``pace_consumers`` (the graph names the estimator
+and the centring) are waited for from the first step of a run, as if they had reported the run's first step; any
+other consumer from its first report on. Before a run's first step the plant also waits (at most
+``READERS_WAIT_S``) until each named consumer has said READY, its inputs matched on its own side: that its own
+writers matched a reader does not mean the reader matched them, and the samples a reader misses that way are
+lost for good (the estimator missed the first 50 steps of most centrings, which then waited 2 s for a report that
+could not come). A consumer still behind after ``command_timeout_s`` of wall time is taken as absent
 (on /diagnostics), and the plant runs on without it until it reports again.
 
 Real-time mode (``mode: real-time``): a wall timer steps the plant every sample period with the
@@ -136,6 +140,7 @@ class PlantNode(Node):
                                      lambda msg, i=i: self.on_command(i, msg), qos.STREAM_QOS)
             for i, a in enumerate(topics.AXES)]
         self.pacers: dict[str, int] = {}            # consumer -> newest step it reported (those we wait for)
+        self.ready_consumers: set[str] = set()      # consumers that said READY or reported a step (inputs matched)
         self.held_since: float | None = None        # wall time since which the next step waits for a consumer
         self.run_start_step = 0
         if self.pace_window_steps and self.mode == "lock-step":
@@ -234,6 +239,8 @@ class PlantNode(Node):
                 shown = max(shown, self.truth_readers)      # the caller's own readers, shown or not yet
             if matched < shown:
                 out.append(f"{pub.topic_name} {matched} of {shown}")
+        if self.pace_window_steps and self.mode == "lock-step":
+            out += [f"{c}'s inputs" for c in self.pace_consumers if c not in self.ready_consumers]
         return out
 
     def _begin_when_matched(self) -> None:
@@ -248,8 +255,9 @@ class PlantNode(Node):
             self.start_timer = None
         if unmatched:
             self.diag.reject("readers not matched", f"run from step {self.machine.k} started after "
-                                                    f"{READERS_WAIT_S} s with {', '.join(unmatched)} readers "
-                                                    "matched: they may miss its first messages")
+                                                    f"{READERS_WAIT_S} s still waiting for: {', '.join(unmatched)} "
+                                                    "(readers matched, or a consumer READY): they may miss its "
+                                                    "first messages")
         self.starting = False
         if self.mode == "lock-step":
             self._publish_or_hold()
@@ -356,6 +364,9 @@ class PlantNode(Node):
 
     def on_progress(self, msg: Progress) -> None:
         step, consumer = int(msg.step), str(msg.consumer)[:100] or "(unnamed)"
+        if step == Progress.READY:      # its inputs have matched: a run may start
+            self.ready_consumers.add(consumer)
+            return
         if step == Progress.WITHDRAW:   # done: no longer waited for
             self.pacers.pop(consumer, None)
             if self.running and self.held_since is not None:
@@ -365,6 +376,7 @@ class PlantNode(Node):
             self.diag.reject("progress rejected", f"{consumer}: step {step} is ahead of the plant's step "
                                                   f"{self.machine.k}")
             return
+        self.ready_consumers.add(consumer)   # it has taken samples in: its inputs have matched
         if consumer not in self.pacers:
             self.diag.clear(f"progress missing: {consumer}", f"{consumer} reports (step {step}): waited for")
         self.pacers[consumer] = max(self.pacers.get(consumer, step), step)

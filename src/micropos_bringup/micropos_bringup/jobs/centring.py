@@ -194,15 +194,16 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
 
         node.create_subscription(CentringStatus, topics.CENTRING_STATUS, on_status, qos.STATUS_QOS)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS_QOS)
-        node.create_subscription(PlantTruth, topics.PLANT_TRUTH, collected(s.on_truth), qos.STREAM_QOS)
-        node.create_subscription(PickupSample, topics.PICKUP_RAW, collected(s.on_raw), qos.STREAM_QOS)
-        node.create_subscription(PickupEstimate, topics.PICKUP_ESTIMATE, collected(s.on_est), qos.STREAM_QOS)
+        streams = [
+            node.create_subscription(PlantTruth, topics.PLANT_TRUTH, collected(s.on_truth), qos.STREAM_QOS),
+            node.create_subscription(PickupSample, topics.PICKUP_RAW, collected(s.on_raw), qos.STREAM_QOS),
+            node.create_subscription(PickupEstimate, topics.PICKUP_ESTIMATE, collected(s.on_est), qos.STREAM_QOS)]
         client = node.create_client(Trigger, topics.CENTRE_SERVICE)
         if not job.spin_until(client.service_is_ready, 20.0):
             raise JobError("the centring node's start service did not appear")
         if on_job is not None:
             on_job(job)
-        job.start_plant(0, truth_readers=1)
+        job.start_plant(0, truth_readers=1, inputs=streams)
         run_t0 = time.monotonic()
         future = client.call_async(Trigger.Request())
         if not job.spin_until(future.done, 10.0) or not future.result().success:

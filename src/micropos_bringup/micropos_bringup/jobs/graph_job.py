@@ -225,12 +225,17 @@ class GraphJob:
         if not self.spin_until(lambda: all(p.get_subscription_count() > 0 for p in publishers), timeout_s):
             raise JobError("the graph did not subscribe to the job's publishers in time")
 
-    def start_plant(self, steps: int, truth_readers: int = 0) -> None:
+    def start_plant(self, steps: int, truth_readers: int = 0, inputs=()) -> None:
         """Start the plant's run of ``steps`` (0: until stopped); ``truth_readers``: the job's own /plant/truth
-        readers, which the plant waits to have matched before its first step."""
+        readers, which the plant waits to have matched before its first step; ``inputs``: the job's subscriptions
+        to the plant's streams, started only once each has matched a publisher on the job's side (the plant sees
+        only its own side of the match, and a reader that matches late loses the first samples)."""
         from micropos_common import topics
         from micropos_msgs.srv import StartRun
 
+        if not self.spin_until(lambda: all(sub.get_publisher_count() > 0 for sub in inputs), 20.0):
+            lonely = [sub.topic_name for sub in inputs if sub.get_publisher_count() == 0]
+            raise JobError(f"the job's subscriptions to {', '.join(lonely)} matched no publisher in 20 s")
         client = self.node.create_client(StartRun, topics.START_RUN_SERVICE)
         if not self.spin_until(client.service_is_ready, 20.0):
             raise JobError("the plant's start service did not appear")

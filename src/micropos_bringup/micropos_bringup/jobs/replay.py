@@ -106,14 +106,15 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
     settings, notes = replay_settings(plan.node_settings, Path(bag_dir), overrides or {})
     # the replayed centring reports every estimate it takes: the start below waits for exactly the recorded one
     settings["centring"].setdefault("progress_period_steps", 1)
-    # The recorded centring said its first status ("started") when it stood at step recorded_start_step of its
-    # inputs: the replay starts it once it has taken in exactly the inputs up to that step. Its first revolution
-    # is timed from the first controller state after the start, so a start a few steps off measures another
-    # revolution, which may run into the recorded move. Bags from before the status carried its step: the start
-    # goes where the recorder logged that status, which may be some steps late.
-    recorded_start_step = int(decoded[0].step) if decoded and hasattr(decoded[0], "step") else None
-    if recorded_start_step is not None:
-        plan, n_before = split_at_step(plan, recorded_start_step)
+    # The recorded centring said its first status ("started") when it had taken in the inputs of its first
+    # recorded_start_steps steps: the replay starts it once it has taken in exactly those. Its first revolution is
+    # timed from the first controller state after the start, so a start one state off (10 steps) measures another
+    # revolution, which may run into the recorded move. Bags from before the status said so: the start goes where
+    # the recorder logged that status, which may be some steps late.
+    recorded_start_steps = (int(decoded[0].steps_taken) if decoded and hasattr(decoded[0], "steps_taken")
+                            else None)
+    if recorded_start_steps is not None:
+        plan, n_before = split_at_step(plan, recorded_start_steps - 1)
     else:
         notes.append("the bag's centring statuses carry no step (recorded before they did): the replay starts the "
                      "centring where the recorder logged its first status, which may shift the first revolution")
@@ -180,13 +181,14 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
             row["difference_m"] = replayed[i]["eccentricity_m"] - recorded[i]["eccentricity_m"]
         cycles.append(row)
     first = cycles[0] if cycles else {}
-    return {"bag": str(bag), "recorded_start_step": recorded_start_step,
-            "start_step": int(statuses[0].step) if statuses else None,
+    return {"bag": str(bag), "recorded_start_steps_taken": recorded_start_steps,
+            "start_steps_taken": int(statuses[0].steps_taken) if statuses else None,
             "first_cycle_eccentricity_m": first.get("eccentricity_m", math.nan),
             "recorded_first_cycle_eccentricity_m": first.get("recorded_eccentricity_m", math.nan),
             "first_cycle_difference_m": first.get("difference_m", math.nan), "cycles": cycles,
             "node_settings": settings, "notes": notes, "messages_replayed": player.published, "wall_time_s": wall_s,
             "pacing_stalls": player.stalls,
-            "statuses": [{"sim_time_s": st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec, "step": int(st.step),
-                          "cycle": int(st.cycle), "state": int(st.state), "message": str(st.message)}
+            "statuses": [{"sim_time_s": st.header.stamp.sec + 1e-9 * st.header.stamp.nanosec,
+                          "steps_taken": int(st.steps_taken), "cycle": int(st.cycle), "state": int(st.state),
+                          "message": str(st.message)}
                          for st in statuses]}
