@@ -269,12 +269,15 @@ def run_pong(index: int, prefix: str, transport: Transport, ready_timeout_s: flo
     threading.Thread(target=watch_stdin, name="stdin-watch", daemon=True).start()
     try:
         end = time.monotonic() + ready_timeout_s
-        while pub.get_subscription_count() < 1:
+        # the context may go down under this loop (stdin closed: the ping is gone before it subscribed), and then
+        # the count raises: a pong told to stop while it waits just stops
+        while context.ok() and _subscription_count(pub, context) < 1:
             if time.monotonic() > end:
                 raise PingPongError(f"pong {index}: no subscriber on {pong_topic(prefix, index)} "
                                     f"within {ready_timeout_s} s")
             time.sleep(0.005)
-        print(READY, flush=True)
+        if context.ok():
+            print(READY, flush=True)
         if transport.spin == "spin" and transport.executor == "events":
             # Never without a deadline: EventsExecutor.spin() (and spin_once() or
             # spin_until_future_complete() without timeout_sec) busy-loops at 100 % CPU and runs no
@@ -295,6 +298,16 @@ def run_pong(index: int, prefix: str, transport: Transport, ready_timeout_s: flo
         node.destroy_node()
         rclpy.try_shutdown()
     return counts
+
+
+def _subscription_count(pub, context) -> int:
+    """``pub``'s matched subscriptions; 0 once ``context`` has been shut down (the call then raises RCLError)."""
+    try:
+        return pub.get_subscription_count()
+    except Exception:  # noqa: BLE001 - rclpy's RCLError "publisher's context is invalid"; anything else re-raised
+        if context.ok():
+            raise
+        return 0
 
 
 # -- ping role -------------------------------------------------------------------------------------

@@ -106,9 +106,11 @@ def test_micropos_node_applies_the_jobs_lock_step_rule(tmp_path):
     from micropos_bringup.jobs.graph_job import GraphJob
     from micropos_bringup.runner import config_dir
 
-    job = GraphJob(("plant", "deadbeat_y", "centring"), {"deadbeat_y": {"sensor": "lvdt"}}, tmp_path)
+    # the consumers pacing the plant depend on the nodes present: these are the whole graph's
+    job = GraphJob(("plant", "deadbeat_y", "pickup_estimator", "centring"), {"deadbeat_y": {"sensor": "lvdt"}},
+                   tmp_path)
     cfg = config_dir()
-    for spec, overrides in zip(job.specs, ({}, {"sensor": "lvdt"}, {}), strict=True):
+    for spec, overrides in zip(job.specs, ({}, {"sensor": "lvdt"}, {}, {}), strict=True):
         argv, _env = node_command(spec.name, overrides)
         assert argv[1:] == spec.ros_args(cfg), spec.name
         assert ("use_sim_time:=true" in argv) == (spec.name != "plant")
