@@ -266,8 +266,9 @@ def run_pong(index: int, prefix: str, transport: Transport, ready_timeout_s: flo
         print(json.dumps({**counts, "forced_exit": True}), flush=True)
         os._exit(3)
 
-    threading.Thread(target=watch_stdin, name="stdin-watch", daemon=True).start()
     try:
+        # started inside the try: stdin may already be at EOF, and the interrupt must land where it is caught
+        threading.Thread(target=watch_stdin, name="stdin-watch", daemon=True).start()
         end = time.monotonic() + ready_timeout_s
         # the context may go down under this loop (stdin closed: the ping is gone before it subscribed), and then
         # the count raises: a pong told to stop while it waits just stops

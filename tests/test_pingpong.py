@@ -95,14 +95,14 @@ def test_events_executor_spinning_inside_the_executor_answers_and_stops():
 
 
 def test_pong_exits_when_its_parent_goes_away():
-    """A pong whose stdin closes (its ping died) stops by itself, reporting what it counted."""
+    """A pong whose stdin closes (its ping died) stops by itself, reporting what it counted, whenever that
+    happens (a sleep before closing it hid a start-up window where the interrupt was not caught)."""
     cmd = [sys.executable, str(TOP / "bench" / "pingpong.py"), "--role", "pong", "--index", "0",
            "--prefix", f"/micropos_pingpong/orphan_{os.getpid()}", "--executor", "events", "--spin", "spin"]
     proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             env=os.environ.copy())
     try:
-        time.sleep(0.5)
-        proc.stdin.close()
+        proc.stdin.close()   # at once: the pong may be anywhere in its start-up when its stdin ends
         proc.wait(timeout=20)   # its output is a line or two: it cannot block on a full pipe
         out, err = proc.stdout.read(), proc.stderr.read()
     finally:
