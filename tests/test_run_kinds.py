@@ -1,7 +1,7 @@
 """Run kinds through the graph (real processes over Fast DDS), each against a value the job does not compute.
 
 * rotating-table centring from (1234.5, -876.5) um, as ``./micropos run centring --machine rotating-table
-  --eccentricity-um 1234.5,-876.5`` (10 rpm, the CLI's default): the true final eccentricity from /plant/truth
+  --eccentricity-um 1234.5,-876.5`` (at 30 rpm; the CLI's default is 10): the true final eccentricity from /plant/truth
   is within the 0.1 um tolerance, the measured one agrees with it to 20 nm (plus what the table moved while
   the final revolution was measured, see below), and the table has moved by minus
   the placement offset (the rotating table carries the slides, so the correction is the offset itself);
@@ -13,7 +13,7 @@
 
 Both also check their plots against the streams of the run (tests/test_plots.py's reading-back): each cycle's
 eccentricity is on the eccentricity plot, the first at the true initial offset from /plant/truth.
-Each takes 20-40 s of wall time here. The paper's 12-orientation separation at the machine's 6 rpm takes
+Each takes 20-30 s of wall time here (60-70 s at 10 rpm). The paper's 12-orientation separation at the machine's 6 rpm takes
 minutes: ``bench/run_kinds.py`` runs it (with these two) and prints its residuals against the truth.
 """
 
@@ -29,6 +29,10 @@ pytestmark = requires_ros
 
 TOLERANCE_M = 1e-7
 AGREEMENT_M = 2e-8
+# the spindle at 30 rpm (the machine's is 6): a revolution is 2 s of simulated time, a centring about 8 s; at 10 rpm
+# these two runs took a fifth of the suite's time (bench/run_kinds.py runs them at any speed)
+RPM = 30.0
+PER_REVOLUTION = round(60.0 / RPM / 1e-3)
 
 
 def final_revolution_motion(s, per_revolution: int) -> float:
@@ -106,18 +110,18 @@ def test_rotating_table_centring_from_far_off_centre(tmp_path, monkeypatch):
     from micropos_bringup.jobs.centring import CentringRequest
 
     offset = (1234.5e-6, -876.5e-6)
-    req = CentringRequest(eccentricity_m=offset, machine_kind="rotating-table", rpm=10.0)
+    req = CentringRequest(eccentricity_m=offset, machine_kind="rotating-table", rpm=RPM)
     summary, s, _ = run_kind(tmp_path, monkeypatch, req)
     assert summary["centred"], summary["message"]
     assert summary["cycles"] <= 3
     assert summary["true_final_eccentricity_m"] <= TOLERANCE_M
-    check_agreement(s, summary, 6000)
+    check_agreement(s, summary, PER_REVOLUTION)
     assert summary["initial_eccentricity_m"] == pytest.approx(math.hypot(*offset), rel=1e-9)
     # the slides turn with the table: centring moves them by minus the part's offset (to the axes' squareness,
     # 1e-4 rad x 1.5 mm, and the tolerance)
     (x0, y0), (x1, y1) = s.truth_xy[0], s.truth_xy[-1]
     assert math.hypot(x1 - x0 + offset[0], y1 - y0 + offset[1]) <= 0.5e-6
-    check_plots(s, summary, 6000)
+    check_plots(s, summary, PER_REVOLUTION)
 
 
 def test_potentiometer_centring(tmp_path, monkeypatch):
@@ -125,7 +129,7 @@ def test_potentiometer_centring(tmp_path, monkeypatch):
     from micropos_msgs.msg import AxisFeedback
     from micropos_plant.params import load_params
 
-    req = CentringRequest(sensor="potentiometer", rpm=10.0)
+    req = CentringRequest(sensor="potentiometer", rpm=RPM)
     summary, s, feedback = run_kind(tmp_path, monkeypatch, req, watch_feedback=True)
     # to the potentiometer's tolerance, 0.3 um: its controllers hold each axis only to about 0.2 um (a 0.1 um
     # tolerance failed one run in three at the cycle limit, the correction inside the law's hold band)
@@ -135,11 +139,11 @@ def test_potentiometer_centring(tmp_path, monkeypatch):
     # pulses it lets through during a measured revolution cost a cycle now and then (README, known limits)
     assert summary["cycles"] <= 5
     assert summary["true_final_eccentricity_m"] <= req.tolerance_m
-    check_agreement(s, summary, 6000)
+    check_agreement(s, summary, PER_REVOLUTION)
     # the axes were read by the potentiometer: its sensor code and the ADC's grid lo + q * code
     pot = load_params().sensors.potentiometer
     assert len(feedback) > 5000
     assert {m.sensor for m in feedback} == {AxisFeedback.SENSOR_POTENTIOMETER}
     codes = (np.array([m.position for m in feedback]) - pot.span_m[0]) / pot.step_m
     assert np.max(np.abs(codes - np.round(codes))) < 1e-6
-    check_plots(s, summary, 6000)
+    check_plots(s, summary, PER_REVOLUTION)
