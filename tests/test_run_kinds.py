@@ -14,7 +14,8 @@
 Both also check their plots against the streams of the run (tests/test_plots.py's reading-back): each cycle's
 eccentricity is on the eccentricity plot, the first at the true initial offset from /plant/truth.
 Each takes 20-30 s of wall time here (60-70 s at 10 rpm). The paper's 12-orientation separation at the
-machine's 6 rpm takes minutes: ``bench/run_kinds.py`` runs it (with these two) and prints its residuals against the truth.
+machine's 6 rpm takes minutes: ``bench/run_kinds.py`` runs it (with these two) and prints its residuals against
+the truth.
 """
 
 from __future__ import annotations
