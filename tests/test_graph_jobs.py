@@ -91,24 +91,15 @@ def test_the_centring_run_starts_once_its_consumers_hear_the_plant_and_none_lose
     """Read back with rosbags: the estimator answered every pick-up sample from the run's first, and the plant
     never ran on without a consumer (before the READY handshake the estimator's reader matched the plant late in
     most runs, lost steps 0-50, and the plant waited 2 s for the centring, then ran unpaced)."""
-    from rosbags.rosbag2 import Reader
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
-
     summary, bag = recorded_centring
-    store = get_typestore(Stores.EMPTY)
     steps: dict[str, list[int]] = {"/pickup/raw": [], "/pickup/estimate": []}
     faults = []
-    with Reader(bag) as reader:
-        conns = [c for c in reader.connections if c.topic in (*steps, "/diagnostics")]
-        for conn in conns:
-            store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
-        for conn, _, raw in reader.messages(connections=conns):
-            msg = store.deserialize_cdr(raw, conn.msgtype)
-            if conn.topic == "/diagnostics":
-                faults += [st.name for st in msg.status if "progress missing" in st.name
-                           or "readers not matched" in st.name]
-            else:
-                steps[conn.topic].append(int(msg.step))
+    for topic, msg in _decoded(bag, (*steps, "/diagnostics")):
+        if topic == "/diagnostics":
+            faults += [st.name for st in msg.status if "progress missing" in st.name
+                       or "readers not matched" in st.name]
+        else:
+            steps[topic].append(int(msg.step))
     raw, est = steps["/pickup/raw"], steps["/pickup/estimate"]
     # every sample once, from step 0 (in log-time order a repaired sample may come after the next one)
     for name, got in (("raw", raw), ("estimates", est)):
@@ -119,22 +110,29 @@ def test_the_centring_run_starts_once_its_consumers_hear_the_plant_and_none_lose
     assert summary["max_estimator_lag_steps"] <= 100
 
 
-def _recorded_decisions(bag):
-    """The recorded centring's eccentricity per measured revolution, read with rosbags (not our reader)."""
+def _decoded(bag, topics):
+    """(topic, message) of ``topics`` in ``bag``, in log-time order, read with rosbags (not our reader) from the
+    definitions the bag stores."""
     from rosbags.rosbag2 import Reader
     from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
     store = get_typestore(Stores.EMPTY)
-    out, seen = [], set()
     with Reader(bag) as reader:
-        conns = [c for c in reader.connections if c.topic == "/centring/status"]
-        store.register(get_types_from_msg(conns[0].msgdef.data, conns[0].msgtype))
+        conns = [c for c in reader.connections if c.topic in topics]
+        for conn in conns:
+            store.register(get_types_from_msg(conn.msgdef.data, conn.msgtype))
         for conn, _, raw in reader.messages(connections=conns):
-            st = store.deserialize_cdr(raw, conn.msgtype)
-            key = (st.cycle, st.state, st.message)
-            if st.state in (2, 3, 4, 6) and key not in seen:    # moving, centred, failed, coarse
-                seen.add(key)
-                out.append(st.eccentricity)
+            yield conn.topic, store.deserialize_cdr(raw, conn.msgtype)
+
+
+def _recorded_decisions(bag):
+    """The recorded centring's eccentricity per measured revolution, read with rosbags (not our reader)."""
+    out, seen = [], set()
+    for _, st in _decoded(bag, ("/centring/status",)):
+        key = (st.cycle, st.state, st.message)
+        if st.state in (2, 3, 4, 6) and key not in seen:    # moving, centred, failed, coarse
+            seen.add(key)
+            out.append(st.eccentricity)
     return out
 
 

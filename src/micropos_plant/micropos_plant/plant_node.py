@@ -63,13 +63,13 @@ from micropos_plant.machine import Machine
 from micropos_plant.params import ParameterError, load_params
 
 STALL_S = 0.5
+"""A gap this long between two runs of the 50 ms command-timeout check means the plant's own process was stalled."""
 READERS_WAIT_S = 10.0
 """A run's first step waits at most this long (wall time) until every reader the graph shows on the plant's
 streams has matched the plant's writer: DDS matching can lag the graph under load, and a reader matched late
 misses step 0 (seen: a test's /plant/truth one row short); and until each consumer named in pace_consumers has
 said READY. It is a wait on a condition, over at once on a calm machine; 2 s was too short on a loaded one (a
 centring's inputs not READY after 2 s in one CI-like run, which then lost its first samples and stalled)."""
-"""A gap this long between two runs of the 50 ms command-timeout check means the plant's own process was stalled."""
 POSE_PARAMS = ("part_offset_x_m", "part_offset_y_m", "part_orientation_rad")
 
 

@@ -116,8 +116,9 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
     if recorded_start_steps is not None:
         plan, n_before = split_at_step(plan, recorded_start_steps - 1)
     else:
-        notes.append("the bag's centring statuses carry no step (recorded before they did): the replay starts the "
-                     "centring where the recorder logged its first status, which may shift the first revolution")
+        notes.append("the bag's centring statuses carry no steps_taken (recorded before they did): the replay "
+                     "starts the centring where the recorder logged its first status, which may shift the first "
+                     "revolution")
         start_log_ns = status_msgs[0].log_time_ns if status_msgs else plan.messages[-1].log_time_ns + 1
         n_before = sum(1 for m in plan.messages if m.log_time_ns < start_log_ns)
     last_raw_before = max((k for m, k in zip(plan.messages[:n_before], plan.steps[:n_before], strict=True)
