@@ -599,3 +599,60 @@ def test_centring_a_table_whose_gain_and_squareness_differ_from_the_model_in_thr
     assert rig.done.cycle == 3 and len(rig.setpoints) == 2
     assert math.hypot(*rig.true_eccentricity()) <= 1e-7
     assert any("move map learned" in m for m in rig.messages())
+
+
+class _RecordedInputs:
+    """Stands in for the controller in a Rig: records its input calls, to give them to controllers in other orders."""
+
+    def __init__(self):
+        self.calls: list[tuple[str, tuple]] = []
+
+    def feed(self, *args):
+        self.calls.append(("feed", args))
+        return []
+
+    def axis_state(self, *args):
+        self.calls.append(("axis_state", args))
+        return []
+
+
+def _first_decision(calls, start_after: int, params):
+    """The first revolution's decision of a controller given ``calls`` in that order and started after the call at
+    index ``start_after``: (steps_taken at the start, the revolution's steps, the decision's eccentricity)."""
+    cc = CentringController(params, settle_samples=20, dwell_s=0.2)
+    started = None
+    for i, (name, args) in enumerate(calls):
+        for action in getattr(cc, name)(*args):
+            if isinstance(action, Status) and action.state not in (STATE_MEASURING,):
+                return started, cc.last_revolution["steps"], action.eccentricity
+        if i == start_after:
+            started = cc.start()[0].steps_taken
+    raise AssertionError("no decision")
+
+
+def test_the_first_revolution_depends_on_the_steps_taken_at_the_start_not_on_how_the_inputs_interleaved():
+    # The same input streams (estimates and both axes' states, the states every 10th step as the controllers send
+    # them while they hold) in three orders, the centring started each time with the inputs of step 0 taken: in
+    # the first only the estimate of step 0 had come, in the second both states of step 0 too, in the third the
+    # y states come 5 steps late throughout. The same revolution must be measured, to the same figure: a replay of
+    # a recorded run relies on it (it can reproduce how many steps the start came after, not the arrival order).
+    rig = Rig((3e-5, -2e-5), state_every=10)
+    rig.cc = recorder = _RecordedInputs()
+    for _ in range(rig.rev + 400):
+        rig.step()
+    calls = recorder.calls
+    assert [c[0] for c in calls[:3]] == ["feed", "axis_state", "axis_state"]
+
+    def step_of(call):
+        name, args = call
+        return args[1] if name == "axis_state" else args[0]
+
+    late_y = sorted(calls, key=lambda c: step_of(c) + (5 if c[0] == "axis_state" and c[1][0] == "y" else 0))
+    runs = [_first_decision(calls, 0, rig.params), _first_decision(calls, 2, rig.params),
+            _first_decision(late_y, 0, rig.params)]
+    for started, steps, eccentricity in runs:
+        assert started == 1
+        assert steps[0] == runs[0][1][0] and len(steps) == len(runs[0][1])
+        assert eccentricity == runs[0][2]
+    # settled from the first state after the start (step 10) over 20 steps (the state of step 30), then the dwell
+    assert runs[0][1][0] == 30 + 200

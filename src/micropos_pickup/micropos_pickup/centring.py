@@ -56,8 +56,12 @@ first such state to the latest; the controllers send their state only every few 
 set-point as their reference and an estimated position within ``settle_band_m`` (0.05 um) of it, or within
 ``hold_band_m`` (0.5 um, room for a potentiometer's noisy estimate) while in MODE_HOLD (the deadbeat law also
 reports HOLD while it waits for a sliding table to stop, hence the band), or, before any set-point, in MODE_IDLE;
-both axes settled, then ``dwell_s`` more, then the measurement starts. After ``settle_timeout_s`` it measures where
-the table stands (the set-points use the measured position anyway) and says so. A gap of more than
+both axes settled, then ``dwell_s`` more (from the step of the state that ended the settling), then the measurement
+starts at the first estimate of that step or later. Settling counts only states of steps after the newest input
+taken when it began: so the revolution measured depends on the input streams and on how many steps had been taken
+at the start, not on the order in which the two axes' states and the estimates arrived (a replay relies on it).
+After ``settle_timeout_s`` it measures where the table stands (the set-points use the measured position anyway) and
+says so. A gap of more than
 ``max(settle_samples, MAX_STATE_GAP_STEPS)`` steps between two states of an axis (a restarted controller, lost
 states) restarts its count. A controller fault -> FAILED; a move during a measurement (MODE_APPROACH, or a new
 reference) -> the revolution is discarded and the table waited for again; breakaway pulses (MODE_BREAKAWAY: sub-
@@ -388,14 +392,21 @@ class CentringController:
 
     def _enter_settling(self) -> None:
         self._phase = _SETTLING
-        self._phase_start: int | None = None   # the step of the next input (start() may come at any time)
+        # The phase begins at the first step none of whose inputs has been taken (before any input: at the next
+        # input's step). Only controller states of that step or later count towards settling: which states of the
+        # steps already taken had arrived when the phase began (the two axes' streams and the estimates interleave
+        # in any order) must not change when it ends, or a replay starting after the same steps would measure
+        # another revolution.
+        self._phase_start: int | None = self._steps_taken if self._steps_taken else None
         self._rev = None
         for track in self._axes.values():
             track.settled_since = None
 
-    def _enter_dwell(self) -> None:
+    def _enter_dwell(self, from_step: int) -> None:
+        """Dwell until ``from_step + dwell_steps``: ``from_step`` is the step of the state that ended the settling
+        (not the newest input's, which depends on how the streams interleaved)."""
         self._phase = _DWELL
-        self._dwell_until = self._now + self.dwell_steps
+        self._dwell_until = from_step + self.dwell_steps
 
     def _begin_revolution(self) -> None:
         self._phase = _MEASURING
@@ -467,6 +478,8 @@ class CentringController:
         return sent is None and track.mode == MODE_IDLE
 
     def _settling(self, axis: str, track: _AxisTrack) -> list:
+        if track.step < self._phase_start:
+            return self._settle_timeout()    # a state of a step taken before the phase began
         if not self._settled(axis, track) or track.gap > max(self.settle_samples, MAX_STATE_GAP_STEPS):
             track.settled_since = None   # not settled, or unobserved for too long (a restarted controller, lost states)
         elif track.settled_since is None:
@@ -474,7 +487,7 @@ class CentringController:
         if all(t.settled_since is not None and t.step - t.settled_since + 1 >= self.settle_samples
                for t in self._axes.values()):
             self._note = ""
-            self._enter_dwell()
+            self._enter_dwell(track.step)
             return []
         return self._settle_timeout()
 
@@ -489,7 +502,7 @@ class CentringController:
                                 for a, t in self._axes.items() if t.step is not None)
             self._note = (f"table not settled within {self.settle_timeout_steps * self.sample_period_s:g} s "
                           f"({details or 'no controller state'}); measuring where it stands")
-            self._enter_dwell()
+            self._enter_dwell(self._now)
             return [self._status(self._state, self._note)]
         return []
 
