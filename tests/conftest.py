@@ -9,6 +9,7 @@ real processes, stopped after the test).
 
 from __future__ import annotations
 
+import contextlib
 import os
 import signal
 import subprocess
@@ -170,3 +171,24 @@ def launch_node(tmp_path):
         if node.proc.poll() is None:
             node.proc.kill()
             node.proc.wait()
+
+
+#: a CPU hog as a process of its own (a fork would hold this session's domain lock and lifeline); ends with its parent
+HOG = """
+import os
+parent = os.getppid()
+while os.getppid() == parent:
+    sum(i * i for i in range(10000))
+"""
+
+
+@contextlib.contextmanager
+def cpu_hogs(count: int = 2):
+    """``count`` processes that keep a core busy each while the block runs (a loaded machine)."""
+    hogs = [subprocess.Popen([sys.executable, "-c", HOG], stdin=subprocess.DEVNULL) for _ in range(count)]
+    try:
+        yield hogs
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()

@@ -618,13 +618,16 @@ class _RecordedInputs:
 
 def _first_decision(calls, start_after: int, params):
     """The first revolution's decision of a controller given ``calls`` in that order and started after the call at
-    index ``start_after``: (steps_taken at the start, the revolution's steps, the decision's eccentricity)."""
+    index ``start_after``: (steps_taken at the start, the revolution's steps, the decision's eccentricity, the
+    set-point sent)."""
     cc = CentringController(params, settle_samples=20, dwell_s=0.2)
     started = None
     for i, (name, args) in enumerate(calls):
-        for action in getattr(cc, name)(*args):
-            if isinstance(action, Status) and action.state not in (STATE_MEASURING,):
-                return started, cc.last_revolution["steps"], action.eccentricity
+        actions = getattr(cc, name)(*args)
+        decided = [a for a in actions if isinstance(a, Status) and a.state != STATE_MEASURING]
+        if decided:
+            sent = [(a.x_m, a.y_m, a.apply_at_step) for a in actions if isinstance(a, SetPoint)]
+            return started, cc.last_revolution["steps"], decided[0].eccentricity, sent
         if i == start_after:
             started = cc.start()[0].steps_taken
     raise AssertionError("no decision")
@@ -632,27 +635,38 @@ def _first_decision(calls, start_after: int, params):
 
 def test_the_first_revolution_depends_on_the_steps_taken_at_the_start_not_on_how_the_inputs_interleaved():
     # The same input streams (estimates and both axes' states, the states every 10th step as the controllers send
-    # them while they hold) in three orders, the centring started each time with the inputs of step 0 taken: in
-    # the first only the estimate of step 0 had come, in the second both states of step 0 too, in the third the
-    # y states come 5 steps late throughout. The same revolution must be measured, to the same figure: a replay of
-    # a recorded run relies on it (it can reproduce how many steps the start came after, not the arrival order).
+    # them while they hold, their positions dithered by a few nm so that the mean over the revolution depends on
+    # which states it takes in) in five orders, the centring started each time with the inputs of step 0 taken:
+    # in the first only the estimate of step 0 had come, in the second both states of step 0 too, in the third the
+    # y states come 5 steps late throughout, in the fourth every state comes 30 steps after the estimates, in the
+    # fifth 25 to 30 steps before them (the start comes after the first x state). The
+    # same revolution must be measured, to the same figure, and the same set-point sent for the same step: a
+    # lock-step run on a loaded machine, and a replay of a recorded run, rely on it.
     rig = Rig((3e-5, -2e-5), state_every=10)
     rig.cc = recorder = _RecordedInputs()
     for _ in range(rig.rev + 400):
         rig.step()
-    calls = recorder.calls
+    calls = [(name, args if name == "feed" else (*args[:3], args[3] + 1e-9 * (args[1] % 7), *args[4:]))
+             for name, args in recorder.calls]
     assert [c[0] for c in calls[:3]] == ["feed", "axis_state", "axis_state"]
 
     def step_of(call):
         name, args = call
         return args[1] if name == "axis_state" else args[0]
 
-    late_y = sorted(calls, key=lambda c: step_of(c) + (5 if c[0] == "axis_state" and c[1][0] == "y" else 0))
+    def delayed(x_steps, y_steps):
+        return sorted(calls, key=lambda c: step_of(c) + (0 if c[0] == "feed" else x_steps if c[1][0] == "x"
+                                                          else y_steps))
+
     runs = [_first_decision(calls, 0, rig.params), _first_decision(calls, 2, rig.params),
-            _first_decision(late_y, 0, rig.params)]
-    for started, steps, eccentricity in runs:
+            _first_decision(delayed(0, 5), 0, rig.params), _first_decision(delayed(30, 30), 0, rig.params),
+            _first_decision(delayed(-30, -25), 0, rig.params)]
+    for started, steps, eccentricity, sent in runs:
         assert started == 1
         assert steps[0] == runs[0][1][0] and len(steps) == len(runs[0][1])
         assert eccentricity == runs[0][2]
-    # settled from the first state after the start (step 10) over 20 steps (the state of step 30), then the dwell
+        assert sent == runs[0][3]
+    # settled from the first state after the start (step 10) over 20 steps (the state of step 30), then the dwell;
+    # the set-point from 0.1 s after the revolution's last step
     assert runs[0][1][0] == 30 + 200
+    assert len(runs[0][3]) == 1 and runs[0][3][0][2] == runs[0][1][-1] + 1 + 100

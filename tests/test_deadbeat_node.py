@@ -172,3 +172,58 @@ def test_watchdog_set_at_run_time_counts_steps_so_a_sparse_clock_fakes_no_stale_
     assert ros.spin_until(lambda: "older than 5 periods" in driver.statuses().get("deadbeat: feedback ignored", ""),
                           10.0), driver.statuses()
     assert plant.stop() == 0 and ctl.stop() == 0
+
+
+def test_a_set_point_for_a_later_step_holds_from_that_step_and_a_late_or_far_one_is_said(ros, launch_node):
+    """AxisReference.apply_at_step: the controller keeps the set-point and applies it just before it answers that
+    step's feedback, whenever the message came; one for a step already answered holds at once and /diagnostics says
+    how late; one for a step absurdly far ahead is refused and changes nothing."""
+    from diagnostic_msgs.msg import DiagnosticArray
+    from rclpy.duration import Duration
+
+    from micropos_common import qos, topics
+    from micropos_msgs.msg import AxisCommand, AxisFeedback, AxisReference, ControllerState
+
+    proc = launch_node("micropos_control", "deadbeat_node", "-p", "axis:=x", "-p", "watchdog_periods:=100000",
+                       "-p", "state_period_steps:=1")
+    node = ros.node("scheduled_reference_test")
+    commands: set[int] = set()
+    references: dict[int, float] = {}
+    said: list[tuple[str, str]] = []
+    node.create_subscription(AxisCommand, topics.command_topic("x"), lambda m: commands.add(m.step), qos.STREAM_QOS)
+    node.create_subscription(ControllerState, topics.controller_state_topic("x"),
+                             lambda m: references.__setitem__(m.step, m.reference), qos.STREAM_QOS)
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS,
+                             lambda a: said.extend((s.name, s.message) for s in a.status), qos.DIAGNOSTICS_QOS)
+    ref_pub = node.create_publisher(AxisReference, topics.reference_topic("x"), qos.LATCHED_QOS)
+    fb_pub = node.create_publisher(AxisFeedback, topics.feedback_topic("x"), qos.STREAM_QOS)
+    assert ros.spin_until(lambda: ref_pub.get_subscription_count() > 0 and fb_pub.get_subscription_count() > 0
+                          and node.count_publishers(topics.controller_state_topic("x")) > 0, 30.0), proc.output()
+
+    def send_reference(position: float, step: int) -> None:
+        ref_pub.publish(AxisReference(position=position, apply_at_step=step))
+        assert ref_pub.wait_for_all_acked(timeout=Duration(seconds=10.0))
+
+    def answer(steps) -> None:
+        for step in steps:
+            fb = AxisFeedback(step=step, position=0.0025)
+            fb.header.frame_id = "x"
+            fb_pub.publish(fb)
+            assert ros.spin_until(lambda s=step: s in commands and s in references, 10.0), proc.output()
+
+    send_reference(0.0025, 0)
+    ros.spin_for(0.3)
+    answer(range(1, 11))
+    send_reference(0.0025 + 1e-6, 30)                      # comes at step 10, holds from step 30
+    answer(range(11, 41))
+    assert all(references[k] == 0.0025 for k in range(1, 30)), {k: references[k] for k in range(25, 31)}
+    assert all(references[k] == 0.0025 + 1e-6 for k in range(30, 41))
+    send_reference(0.0025 - 1e-6, 35)                      # step 35 was answered with the other one
+    answer(range(41, 43))
+    assert references[41] == 0.0025 - 1e-6
+    assert ros.spin_until(lambda: any("set-point late" in n and "applied 6 step(s) late" in m for n, m in said),
+                          10.0), said
+    send_reference(0.002, 10**9)
+    answer(range(43, 46))
+    assert references[45] == 0.0025 - 1e-6
+    assert ros.spin_until(lambda: any("set-point rejected" in n and "ahead" in m for n, m in said), 10.0), said

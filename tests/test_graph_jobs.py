@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from conftest import requires_ros
+from conftest import cpu_hogs, requires_ros
 
 pytestmark = requires_ros
 
@@ -59,14 +59,18 @@ def test_step_through_the_graph_meets_the_goals_and_equals_the_pure_simulation(t
     assert math.isclose(summary["settle_time_s"], sim.metrics["settle_time_s"], abs_tol=1e-9)
 
 
+def _centring(run_dir):
+    """One centring through the graph, recorded into ``run_dir / "bag"``: (summary, bag directory)."""
+    from micropos_bringup.jobs.centring import CentringRequest, run_centring
+
+    req = CentringRequest(eccentricity_m=(4e-4, -3e-4), seed=2, rpm=30.0, max_cycles=4)
+    return run_centring(req, run_dir, run_dir / "bag"), run_dir / "bag"
+
+
 @pytest.fixture(scope="module")
 def recorded_centring(tmp_path_factory):
     """One centring through the graph, recorded: (summary, bag directory)."""
-    from micropos_bringup.jobs.centring import CentringRequest, run_centring
-
-    run_dir = tmp_path_factory.mktemp("centring")
-    req = CentringRequest(eccentricity_m=(4e-4, -3e-4), seed=2, rpm=30.0, max_cycles=4)
-    return run_centring(req, run_dir, run_dir / "bag"), run_dir / "bag"
+    return _centring(tmp_path_factory.mktemp("centring"))
 
 
 def test_centring_through_the_graph(recorded_centring):
@@ -125,6 +129,34 @@ def _decoded(bag, topics):
             yield conn.topic, store.deserialize_cdr(raw, conn.msgtype)
 
 
+def _set_points(bag):
+    """Every set-point the centring sent, in order: (topic, position m, apply_at_step), read with rosbags."""
+    return [(topic, m.position, m.apply_at_step)
+            for topic, m in _decoded(bag, ("/table/x/reference", "/table/y/reference"))]
+
+
+def _late_set_points(bag) -> list[str]:
+    return [st.message for _, msg in _decoded(bag, ("/diagnostics",)) for st in msg.status
+            if "set-point late" in st.name]
+
+
+def test_the_same_centring_on_a_loaded_machine_repeats_the_recorded_one_bit_for_bit(recorded_centring, tmp_path):
+    """Lock-step runs are reproducible: with both cores kept busy by two other processes, the same request measures
+    the same revolutions, sends the same set-points for the same steps and ends with the same figures, to the last
+    bit. (Before the set-points named their step and the centring started before the plant, the table moved at
+    whatever step a set-point happened to reach its controller: the same seed ended 30 nm or 64 nm off-centre.)"""
+    summary, bag = recorded_centring
+    with cpu_hogs(2):
+        loaded, loaded_bag = _centring(tmp_path)
+    assert _late_set_points(bag) == [] and _late_set_points(loaded_bag) == []
+    sent = _set_points(bag)
+    assert len(sent) == 2 * (summary["cycles"] - 1) and all(step > 0 for _, _, step in sent)
+    assert _set_points(loaded_bag) == sent
+    assert _recorded_decisions(loaded_bag) == _recorded_decisions(bag)
+    for key in ("true_final_eccentricity_m", "measured_final_eccentricity_m", "cycles"):
+        assert loaded[key] == summary[key], key
+
+
 def _recorded_decisions(bag):
     """The recorded centring's eccentricity per measured revolution, read with rosbags (not our reader)."""
     out, seen = [], set()
@@ -136,7 +168,7 @@ def _recorded_decisions(bag):
     return out
 
 
-def test_replay_of_the_recorded_centring_agrees_on_its_first_revolution_and_shows_a_changed_estimator(
+def test_replay_of_the_recorded_centring_agrees_on_every_revolution_and_shows_a_changed_estimator(
         recorded_centring, tmp_path):
     from micropos_bringup.jobs.replay import run_centring_replay
 
@@ -153,6 +185,8 @@ def test_replay_of_the_recorded_centring_agrees_on_its_first_revolution_and_show
     assert abs(same["first_cycle_difference_m"]) <= 1e-9, (said, same["pacing_stalls"])
     assert same["node_settings"]["pickup_estimator"]["spindle_rpm"] == 30.0     # as the recording job set it
     assert [c.get("recorded_eccentricity_m") for c in same["cycles"]] == recorded
+    # and so does every later one: the recorded moves are those the replayed centring commands, for the same steps
+    assert all(abs(c["difference_m"]) <= 1e-9 for c in same["cycles"]), same["cycles"]
     other = run_centring_replay(bag, tmp_path / "other", {"pickup_estimator": {"preset": "paper"}})
     assert abs(other["first_cycle_difference_m"]) > 1e-9        # another estimator decides otherwise, and says so
     assert other["node_settings"]["pickup_estimator"]["preset"] == "paper"

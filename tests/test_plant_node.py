@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import subprocess
-import sys
 import time
 
 import numpy as np
 import pytest
-from conftest import requires_ros
+from conftest import cpu_hogs, requires_ros
 from helpers.lockstep import LockStepDriver
 
 pytestmark = requires_ros
@@ -25,25 +23,11 @@ def _truth_table(truth) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
-#: a CPU hog as a process of its own (a fork would hold this session's domain lock and lifeline); ends with its parent
-HOG = """
-import os
-parent = os.getppid()
-while os.getppid() == parent:
-    sum(i * i for i in range(10000))
-"""
-
-
 def _run_plant(ros, launch_node, seed: int, load: bool = False) -> np.ndarray:
     plant = launch_node("micropos_plant", "plant_node", "-p", f"seed:={seed}")
     driver = LockStepDriver(ros)
-    hogs = [subprocess.Popen([sys.executable, "-c", HOG], stdin=subprocess.DEVNULL) for _ in range(2)] if load else []
-    try:
+    with cpu_hogs(2 if load else 0):
         truth = driver.run(STEPS)
-    finally:
-        for h in hogs:
-            h.kill()
-            h.wait()
     assert plant.stop() == 0, plant.output()
     for node in list(ros.nodes):
         ros.executor.remove_node(node)

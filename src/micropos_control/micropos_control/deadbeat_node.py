@@ -1,6 +1,7 @@
 """deadbeat_node: one table axis' controller on the ROS graph.
 
-Subscribes to ``/table/<axis>/feedback`` and ``/table/<axis>/reference``; publishes
+Subscribes to ``/table/<axis>/feedback`` and ``/table/<axis>/reference`` (a set-point with ``apply_at_step`` is
+applied just before the feedback of that step is answered: :mod:`micropos_control.scheduled_reference`); publishes
 ``/table/<axis>/command`` (answering each feedback sample with the same step index) and
 ``/table/<axis>/controller_state`` (every step while the law works; while it idles or holds, every
 ``state_period_steps`` steps and at once on a change of mode, message or set-point); rejections and faults on
@@ -49,6 +50,7 @@ from micropos_common.step_clock import StepClock
 from micropos_control.compute_stats import COMPUTE_STATUS, ComputeHistogram
 from micropos_control.interface import MeasurementError, Mode, SetpointError
 from micropos_control.laws import LAWS, make_controller
+from micropos_control.scheduled_reference import ScheduledReference
 from micropos_msgs.msg import AxisCommand, AxisFeedback, AxisReference, ControllerState
 from micropos_plant.params import ParameterError, load_model
 
@@ -95,6 +97,7 @@ class DeadbeatNode(Node):
         self.reference_sub = self.create_subscription(AxisReference, topics.reference_topic(self.axis),
                                                       self.on_reference, qos.LATCHED_QOS)
         self.last_step: int | None = None
+        self.scheduled = ScheduledReference()   # a set-point waiting for its apply_at_step
         self.last_feedback_ns: int | None = None
         self.last_state: tuple | None = None   # (mode, message) of the last controller_state published
         self.faulted = False
@@ -165,8 +168,22 @@ class DeadbeatNode(Node):
     # -- inputs --------------------------------------------------------------------------------
     def on_reference(self, msg: AxisReference) -> None:
         try:
-            self.controller.set_reference(msg.position)
+            position = self.controller.check_reference(msg.position)
+            now, late = self.scheduled.offer(position, msg.apply_at_step, self.last_step)
         except SetpointError as exc:
+            self.diag.reject("set-point rejected", f"{exc}; keeping {self.controller.reference}")
+            return
+        if late:
+            self.diag.reject("set-point late", f"set-point {position} m for step {msg.apply_at_step} came after "
+                                               f"step {self.last_step} was answered: applied {late} step(s) late "
+                                               "(a lock-step run is then not reproducible)")
+        if now is not None:
+            self._apply_reference(now)
+
+    def _apply_reference(self, position: float) -> None:
+        try:
+            self.controller.set_reference(position)
+        except SetpointError as exc:    # a law that refuses it (its own check)
             self.diag.reject("set-point rejected", f"{exc}; keeping {self.controller.reference}")
 
     def on_feedback(self, msg: AxisFeedback) -> None:
@@ -190,6 +207,9 @@ class DeadbeatNode(Node):
                                                  "(duplicate or out of order)")
             return
         self.last_step = msg.step
+        due = self.scheduled.due(msg.step)
+        if due is not None:
+            self._apply_reference(due)
         if self.faulted:
             self.faulted = False
             self.diag.clear("stale feedback", f"feedback back at step {msg.step}")

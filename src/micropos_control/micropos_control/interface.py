@@ -157,13 +157,19 @@ class AxisController(ABC):
         """Set-point in force (m), or None before the first one."""
         return self._reference
 
-    def set_reference(self, position_m: float) -> None:
-        """Accept a new set-point (m) at any time; raises :class:`SetpointError` and keeps the old one if bad."""
+    def check_reference(self, position_m: float) -> float:
+        """The set-point (m) as a float if it is a finite number inside the working range; else
+        :class:`SetpointError`. Changes nothing (a set-point for a later step is checked when it comes)."""
         value = _finite_number(position_m, "set-point", SetpointError)
         lo, hi = self.axis.working_range_m
         if not lo <= value <= hi:
             raise SetpointError(f"set-point {value} m is outside the working range [{lo}, {hi}] m of axis "
                                 f"{self.axis.name}")
+        return value
+
+    def set_reference(self, position_m: float) -> None:
+        """Accept a new set-point (m) at any time; raises :class:`SetpointError` and keeps the old one if bad."""
+        value = self.check_reference(position_m)
         old = self._reference
         self._reference = value
         try:

@@ -69,11 +69,20 @@ micrometre corrections) are tolerated, counted and reported, the mean position o
 the next move; but a revolution within the tolerance during which the table moved is measured again before the
 verdict (below the cycle limit), since its figure is a mean over the move, not where the table now stands. No
 estimate for ``pause_after_s`` while controller states keep coming -> PAUSED until estimates come back.
+
+Reproducible. Every decision depends on the steps of the inputs, not on the order in which the estimates and the
+two axes' controller states arrive: a revolution takes in the states of its own steps (those that came ahead of
+its samples once its samples reach their step, late ones at once); once its last sample is in, it waits, holding
+the estimates that follow, until both axes' states through that step have come (at most ``MAX_STATE_GAP_STEPS``);
+settling counts states from a step the inputs define; and a set-point names the step it holds from
+(:attr:`SetPoint.apply_at_step`, the revolution's last step + 1 + ``set_point_lead_s``). So the same input streams
+give the same set-points for the same steps, on an idle or a loaded machine, and in a replay of a recorded run.
 """
 
 from __future__ import annotations
 
 import math
+from collections import deque
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -92,7 +101,10 @@ from micropos_plant.pickup import PickupArm
 
 # CentringStatus.STATE_* (micropos_msgs/msg/CentringStatus.msg)
 MAX_STATE_GAP_STEPS = 100
-"""Steps between two controller states of an axis beyond which (or beyond settle_samples) settling starts over."""
+"""Steps between two controller states of an axis beyond which (or beyond settle_samples) settling starts over;
+also how long a measured revolution waits for both axes' states through its last step before it is decided."""
+RECENT_STATES = 2048
+"""Controller states kept per axis that no revolution has taken in yet (those of steps beyond its newest sample)."""
 STATE_IDLE = 0
 STATE_MEASURING = 1
 STATE_MOVING = 2
@@ -121,10 +133,13 @@ _IDLE, _SETTLING, _DWELL, _MEASURING, _DONE = "idle", "settling", "dwell", "meas
 
 @dataclass(frozen=True)
 class SetPoint:
-    """New table set-points (m), in each axis sensor's frame, inside the working range."""
+    """New table set-points (m), in each axis sensor's frame, inside the working range, to take effect from the
+    plant step ``apply_at_step`` on (the measured revolution's last step + 1 + ``set_point_lead_s``): a lock-step
+    run then moves the table at the same step whatever the machine's load."""
 
     x_m: float
     y_m: float
+    apply_at_step: int = 0
 
 
 @dataclass(frozen=True)
@@ -188,8 +203,10 @@ class _AxisTrack:
     fault: bool = False
     settled_since: int | None = None   # step of the first of the consecutive settled states, None if not settled
     gap: int = 0                       # steps between this axis' last two states
-    sum_position: float = 0.0
+    sum_position: float = 0.0          # over this axis' states of the revolution being measured
     n_position: int = 0
+    # states not taken in yet, of steps beyond the newest sample of any revolution: (step, position, moved, pulse)
+    ahead: deque = field(default_factory=lambda: deque(maxlen=RECENT_STATES))
 
 
 def arm_response(arm: PickupArm, frequency_hz: float) -> complex:
@@ -255,7 +272,7 @@ class CentringController:
                  max_discarded: int = 5, pause_after_s: float = 0.5, fit_method: str = "auto",
                  coarse_gain: float = 1.0, estimator_lag_s: float = 0.0, estimator_gain: float = 1.0,
                  recovery_samples: int = 50,
-                 coarse_min_points: int = 20) -> None:
+                 coarse_min_points: int = 20, set_point_lead_s: float = 0.1) -> None:
         if not isinstance(params, MachineParams):
             raise TypeError(f"params must be MachineParams, got {type(params).__name__}")
         kind = params.machine_kind if machine_kind is None else machine_kind
@@ -295,6 +312,8 @@ class CentringController:
         self.dwell_steps = int(round(positive("dwell_s", dwell_s, 0.0, 600.0, open_lo=False) / T))
         self.settle_timeout_steps = int(round(positive("settle_timeout_s", settle_timeout_s, 0.0, 3600.0) / T))
         self.pause_steps = max(1, int(round(positive("pause_after_s", pause_after_s, 0.0, 600.0) / T)))
+        self.set_point_lead_steps = int(round(positive("set_point_lead_s", set_point_lead_s, 0.0, 10.0,
+                                                       open_lo=False) / T))
         self.arm = PickupArm(params.pickup, T)
         self.radius_at_zero = params.part.radius_m
         self.range_m = params.pickup.range_m
@@ -331,6 +350,10 @@ class CentringController:
         self.history: list[CycleRecord] = []
         self._sent: tuple[float, float] | None = None
         self._rev: _Revolution | None = None
+        self._rev_first: int | None = None     # step of the first sample of the revolution being measured
+        self._rev_last: int | None = None      # its last sample's, once it is complete
+        self._closed: _Revolution | None = None  # complete, waiting for both axes' states through its last step
+        self._held: list[tuple] = []           # estimates taken while it waits: taken on once it is decided
         self._last_feed_step: int | None = None
         self.max_estimator_lag_steps = 0
         self._paused = False
@@ -381,7 +404,8 @@ class CentringController:
             return [self._status(self._state, f"already centring (cycle {self._cycle}); start ignored")]
         self._reset_run()
         self._cycle = 1
-        self._enter_settling()
+        # from the first step none of whose inputs has been taken (before any input: the next input's step)
+        self._enter_settling(self._steps_taken if self._steps_taken else None)
         return [self._status(STATE_MEASURING, "centring started: waiting for the table to be still")]
 
     def stop(self, message: str = "stopped by request") -> list:
@@ -390,15 +414,16 @@ class CentringController:
             return []
         return self._finish(False, f"{message} at cycle {self._cycle}")
 
-    def _enter_settling(self) -> None:
+    def _enter_settling(self, from_step: int | None) -> None:
+        """Wait for a still table, counting only controller states of ``from_step`` on (None: from the next
+        input's). ``from_step`` is a step the inputs define (the start's steps taken, a set-point's
+        ``apply_at_step``, the step of the state that showed a move), never the moment a message happened to
+        arrive: the two axes' states and the estimates interleave in any order, and the step the settling ends at
+        must not depend on it (a loaded machine, or a replay, would measure another revolution)."""
         self._phase = _SETTLING
-        # The phase begins at the first step none of whose inputs has been taken (before any input: at the next
-        # input's step). Only controller states of that step or later count towards settling: which states of the
-        # steps already taken had arrived when the phase began (the two axes' streams and the estimates interleave
-        # in any order) must not change when it ends, or a replay starting after the same steps would measure
-        # another revolution.
-        self._phase_start: int | None = self._steps_taken if self._steps_taken else None
+        self._phase_start: int | None = from_step
         self._rev = None
+        self._rev_first = self._rev_last = None
         for track in self._axes.values():
             track.settled_since = None
 
@@ -411,9 +436,43 @@ class CentringController:
     def _begin_revolution(self) -> None:
         self._phase = _MEASURING
         self._rev = None
+        self._rev_first = self._rev_last = None
+
+    def _open_revolution(self, step: int, angle: float, deflection: float, over_range: bool) -> list:
+        """A revolution from the estimate of ``step``."""
+        self._rev = _Revolution(steps=[step], angles=[angle], deflections=[deflection], over_range=[over_range],
+                                last_raw_angle=angle, accumulated=angle)
+        self._rev_first, self._rev_last = step, None
         self._pulses = 0
         for track in self._axes.values():
             track.sum_position, track.n_position = 0.0, 0
+            while track.ahead and track.ahead[0][0] < step:
+                track.ahead.popleft()
+        return self._take_states_through(step)
+
+    def _take_states_through(self, step: int) -> list:
+        """Take into the revolution the states that came ahead of its samples, up to ``step`` (its newest)."""
+        for track in self._axes.values():
+            ahead = track.ahead
+            while ahead and ahead[0][0] <= step:
+                out = self._take_state(track, *ahead.popleft())
+                if out:
+                    return out
+        return []
+
+    def _take_state(self, track: _AxisTrack, step: int, position: float, moved: str, pulse: int) -> list:
+        """One controller state of the revolution's steps: its position into the mean, its breakaway pulse counted;
+        a move discards the revolution."""
+        if moved:
+            return self._discard(f"{moved} during the measurement", settle_from=step)
+        self._pulses += pulse
+        track.sum_position += position
+        track.n_position += 1
+        return []
+
+    def _states_through(self, step: int) -> bool:
+        """Both axes' controller states have come up to ``step``."""
+        return all(t.step is not None and t.step >= step for t in self._axes.values())
 
     # ------------------------------------------------------------------ controller states
     def axis_state(self, axis: str, step: int, reference: float, estimated_position: float, mode: int,
@@ -431,6 +490,13 @@ class CentringController:
         mode = int(mode)
         track = self._axes[axis]
         previous_reference, previous_mode = track.reference, track.mode
+        if mode == MODE_APPROACH:
+            moved = f"axis {axis} moving (mode {MODE_NAMES[mode]})"
+        elif not math.isnan(previous_reference) and reference != previous_reference:
+            moved = f"axis {axis} set-point changed to {reference * 1e3:.6f} mm"
+        else:
+            moved = ""
+        pulse = int(mode == MODE_BREAKAWAY and previous_mode != MODE_BREAKAWAY)
         track.gap = step - track.step if track.step is not None else 0
         track.step, track.reference, track.position, track.mode, track.fault = step, reference, position, mode, fault
         self._now = max(self._now, step)
@@ -446,16 +512,19 @@ class CentringController:
                                        f"{self._cycle}: the table cannot be positioned; {self._best()}")
         if self._phase == _SETTLING:
             return self._settling(axis, track)
-        if self._phase == _MEASURING:
-            if mode == MODE_BREAKAWAY and previous_mode != MODE_BREAKAWAY:
-                self._pulses += 1
-            moved = mode == MODE_APPROACH or (not math.isnan(previous_reference) and reference != previous_reference)
-            if moved:
-                why = (f"axis {axis} set-point changed to {reference * 1e3:.6f} mm" if reference != previous_reference
-                       else f"axis {axis} moving (mode {MODE_NAMES[mode]})")
-                return self._discard(f"{why} during the measurement", settle=True)
-            track.sum_position += position
-            track.n_position += 1
+        # A revolution takes in the states of its own steps, whatever the order they come in beside the estimates:
+        # at once those of steps it has samples of (late ones included, while a complete revolution waits for
+        # them), the others once its samples reach their step (ahead, kept till then).
+        newest = (self._rev_last if self._rev_last is not None
+                  else self._rev.steps[-1] if self._phase == _MEASURING and self._rev is not None else None)
+        if newest is not None and self._rev_first <= step <= newest:
+            out = self._take_state(track, step, position, moved, pulse)
+            if out:
+                return out
+        elif newest is None or step > newest:
+            track.ahead.append((step, position, moved, pulse))
+        if self._closed is not None and self._states_through(self._closed.steps[-1]):
+            return self._decide_closed()
         if self._phase in (_MEASURING, _DWELL) and not self._paused:
             since = self._last_feed_step if self._last_feed_step is not None else self._phase_start
             if step - max(since, self._phase_start) > self.pause_steps:
@@ -530,6 +599,20 @@ class CentringController:
         self._steps_taken = self._now + 1
         if self._phase_start is None:
             self._phase_start = self._now
+        sample = (step, angle, deflection, valid, over_range)
+        if self._closed is not None:
+            self._held.append(sample)
+            if step - self._closed.steps[-1] > MAX_STATE_GAP_STEPS:
+                return self._decide_closed()   # an axis' states stopped coming: decide on what came
+            return []
+        return self._take(sample)
+
+    def _take(self, sample: tuple) -> list:
+        """One estimate sample (validated) into the phase in force."""
+        if self._closed is not None:
+            self._held.append(sample)
+            return []
+        step, angle, deflection, valid, over_range = sample
         out: list = []
         if self._phase == _SETTLING:
             return self._settle_timeout()
@@ -548,50 +631,68 @@ class CentringController:
             return out + self._discard(f"estimate at step {step} invalid (the estimator skipped its sample)")
         rev = self._rev
         if rev is None:
-            self._rev = _Revolution(steps=[step], angles=[angle], deflections=[deflection],
-                                    over_range=[over_range], last_raw_angle=angle, accumulated=angle)
-            return out
+            return out + self._open_revolution(step, angle, deflection, over_range)
         if step != rev.steps[-1] + 1:
             out += self._discard(f"gap: steps {rev.steps[-1] + 1}..{step - 1} missing")
-            self._start_revolution_at(step, angle, deflection, over_range)
-            return out
+            return out + self._start_revolution_at(step, angle, deflection, over_range)
         advance = (angle - rev.last_raw_angle) % TWO_PI
         if advance > _MAX_ANGLE_STEP:
             out += self._discard(f"spindle angle jumped by {math.degrees(advance):.1f} deg at step {step}")
-            self._start_revolution_at(step, angle, deflection, over_range)
-            return out
+            return out + self._start_revolution_at(step, angle, deflection, over_range)
         unwrapped = rev.accumulated + advance
         if unwrapped + 0.5 * advance >= rev.angles[0] + TWO_PI:
-            out += self._evaluate(rev)
-            if self._phase == _MEASURING and self._rev is None:
-                self._start_revolution_at(step, angle, deflection, over_range)
+            # complete: decided once both axes' states through its last step are in (they may come after this
+            # estimate), this estimate and the next held till then
+            self._rev, self._rev_last = None, rev.steps[-1]
+            self._closed, self._held = rev, [sample]
+            if self._states_through(rev.steps[-1]):
+                out += self._decide_closed()
             return out
         rev.steps.append(step)
         rev.angles.append(unwrapped)
         rev.deflections.append(deflection)
         rev.over_range.append(over_range)
         rev.last_raw_angle, rev.accumulated = angle, unwrapped
+        return out + self._take_states_through(step)
+
+    def _start_revolution_at(self, step: int, angle: float, deflection: float, over_range: bool) -> list:
+        if self._phase == _MEASURING and self._rev is None:
+            return self._open_revolution(step, angle, deflection, over_range)
+        return []
+
+    def _decide_closed(self) -> list:
+        """Evaluate the complete revolution, then take on the estimates held while it waited."""
+        rev, held = self._closed, self._held
+        self._closed, self._held = None, []
+        out = self._evaluate(rev)
+        return out + self._release(held)
+
+    def _release(self, held: list[tuple]) -> list:
+        out: list = []
+        for sample in held:
+            out += self._take(sample)
         return out
 
-    def _start_revolution_at(self, step: int, angle: float, deflection: float, over_range: bool) -> None:
-        if self._phase == _MEASURING:
-            self._rev = _Revolution(steps=[step], angles=[angle], deflections=[deflection],
-                                    over_range=[over_range], last_raw_angle=angle, accumulated=angle)
-
-    def _discard(self, reason: str, settle: bool = False) -> list:
-        """Drop the revolution being measured; FAILED after ``max_discarded`` in a row."""
+    def _discard(self, reason: str, settle_from: int | None = None) -> list:
+        """Drop the revolution being measured (or the complete one waiting for its states): FAILED after
+        ``max_discarded`` in a row; else measure again at once, or, given ``settle_from`` (the step of the state
+        that showed a move), once the table is still again from that step on."""
         self._rev = None
+        self._rev_first = self._rev_last = None
+        held = []
+        if self._closed is not None:
+            held, self._closed, self._held = self._held, None, []
         self._discarded += 1
         self.discarded_total += 1
         if self._discarded >= self.max_discarded:
             return self._finish(False, f"{self._discarded} revolutions in a row discarded at cycle {self._cycle}, "
                                        f"the last because: {reason}; {self._best()}")
-        if settle:
-            self._enter_settling()
+        if settle_from is not None:
+            self._enter_settling(settle_from)
         else:
             self._begin_revolution()
         return [self._status(STATE_MEASURING, f"revolution discarded ({self._discarded} in a row): {reason}; "
-                                              f"measuring again")]
+                                              f"measuring again")] + self._release(held)
 
     # ------------------------------------------------------------------ evaluation
     def _positions(self) -> tuple[float, float] | str:
@@ -689,7 +790,7 @@ class CentringController:
                 # the table moved during this revolution: its figure is a mean over the move, not where the table
                 # stands now; the verdict is measured again on a still table (no set-point: nothing to correct)
                 self._cycle += 1
-                self._enter_settling()
+                self._enter_settling(int(self.last_revolution["steps"][-1]) + 1)
                 return [self._status(STATE_MOVING, f"{found}: within the tolerance {_um(self.tolerance_m)}, but "
                                                    "the table moved during the revolution: measuring again")]
             moved = " (the table moved during the revolution)" if self._pulses else ""
@@ -711,8 +812,10 @@ class CentringController:
                                        position=position, set_point=target)
         self._sent = target
         self._cycle += 1
-        self._enter_settling()
+        # the controllers take the set-points from this step on: the same step on an idle and a loaded machine
+        apply_at = int(self.last_revolution["steps"][-1]) + 1 + self.set_point_lead_steps
+        self._enter_settling(apply_at)
         state = STATE_COARSE if kind == "coarse" else STATE_MOVING
         move = (f"coarse step of {gain:g} x the in-range fit's eccentricity" if kind == "coarse" else "moving")
         message = (f"{found}; {move}: table to x {target[0] * 1e3:.6f} mm, y {target[1] * 1e3:.6f} mm")
-        return [SetPoint(x_m=target[0], y_m=target[1]), self._status(state, message)]
+        return [SetPoint(x_m=target[0], y_m=target[1], apply_at_step=apply_at), self._status(state, message)]

@@ -1,7 +1,8 @@
 """centring_node: turns revolutions of the estimated pick-up signal into X and Y set-points.
 
 Subscribes to ``/pickup/estimate`` and both axes' ``controller_state``; publishes
-``/table/{x,y}/reference``, ``/centring/status`` and ``/plant/progress`` (micropos_msgs/Progress: the newest estimate
+``/table/{x,y}/reference`` (each for the step ``apply_at_step``, ``set_point_lead_s`` after the revolution it
+comes from), ``/centring/status`` and ``/plant/progress`` (micropos_msgs/Progress: the newest estimate
 step taken in, every ``progress_period_steps`` estimates; a plant with ``pace_window_steps`` set does not run
 more than that many steps ahead of it, so the estimate's lag is bounded by design). A centring run is started by the
 ``/centring/start`` service (std_srvs/Trigger) or the ``/centring/centre`` action
@@ -39,7 +40,7 @@ from micropos_plant.params import ParameterError, load_model
 from micropos_plant.pickup import PickupArm
 
 CONTROLLER_PARAMS = ("tolerance_m", "max_cycles", "machine_kind", "not_round_rms_m", "dwell_s", "estimator_preset",
-                     "spindle_rpm")
+                     "spindle_rpm", "set_point_lead_s")
 
 
 class CentringNode(Node):
@@ -54,6 +55,9 @@ class CentringNode(Node):
         p.choice("estimator_preset", "realistic", ("realistic", "paper"),
                  "the pick-up estimator's preset: its lag and gain at the spindle frequency are compensated")
         p.float("spindle_rpm", 6.0, 0.1, 60.0, "spindle speed (rpm), for the estimator's lag at its fundamental")
+        p.float("set_point_lead_s", 0.1, 0.0, 10.0, "a set-point takes effect this long after the last sample of the "
+                "revolution it comes from (AxisReference.apply_at_step; in lock-step it must exceed the plant's "
+                "pace window, so that the controllers have it before that step)")
         model_file = p.string("model_file", "", "the model the node designs from (machine.yaml format); "
                               "empty = micropos_plant/config/model.yaml", read_only=True)
         self.progress_period_steps = p.int("progress_period_steps", 10, 1, 1000,
@@ -97,7 +101,8 @@ class CentringNode(Node):
         f = v["spindle_rpm"] / 60.0
         return CentringController(self.machine, v["machine_kind"], v["tolerance_m"], v["max_cycles"],
                                   not_round_rms_m=v["not_round_rms_m"], dwell_s=v["dwell_s"],
-                                  estimator_lag_s=lag_s(filt, f), estimator_gain=abs(frequency_response(filt, f)))
+                                  set_point_lead_s=v["set_point_lead_s"], estimator_lag_s=lag_s(filt, f),
+                                  estimator_gain=abs(frequency_response(filt, f)))
 
     def _on_parameters(self, params) -> SetParametersResult:
         changes = {p.name: p.value for p in params if p.name in CONTROLLER_PARAMS}
@@ -204,7 +209,7 @@ class CentringNode(Node):
         for a in actions:
             if isinstance(a, SetPoint):
                 for axis, value in (("x", a.x_m), ("y", a.y_m)):
-                    msg = AxisReference(position=value)
+                    msg = AxisReference(position=value, apply_at_step=a.apply_at_step)
                     msg.header.stamp = self.get_clock().now().to_msg()
                     msg.header.frame_id = axis
                     self.reference_pubs[axis].publish(msg)

@@ -203,11 +203,14 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
             raise JobError("the centring node's start service did not appear")
         if on_job is not None:
             on_job(job)
-        job.start_plant(0, truth_readers=1, inputs=streams)
-        run_t0 = time.monotonic()
+        # the centring starts before the plant's first step: it then waits from step 0 on, and a lock-step run
+        # measures the same revolutions whatever the machine's load (started during the run, it would begin at
+        # whatever step the plant had reached when the request came)
         future = client.call_async(Trigger.Request())
         if not job.spin_until(future.done, 10.0) or not future.result().success:
             raise JobError(f"the centring node did not start: {future.result().message if future.done() else ''}")
+        job.start_plant(0, truth_readers=1, inputs=streams)
+        run_t0 = time.monotonic()
         period = 1e-3
         limit_steps = int(req.timeout_sim_s / period)
         job.spin_until(lambda: s.finished() or (s.truth_step and s.truth_step[-1] > limit_steps), 3600.0)

@@ -8,9 +8,11 @@ recording job started it, and what it decides for each recorded revolution (its 
 beside what the recorded centring decided.
 
 The replay is open loop: the set-points the replayed centring publishes go to no controller, and the recorded
-table moves as it moved. So cycle 1 (before any move) is the comparison that means most: with the recorded
-settings it must agree with the recording (the estimator is deterministic on the same samples); later cycles
-measure what the recorded moves did.
+table moves as it moved. With the recorded settings every cycle agrees with the recording: the estimator is
+deterministic on the same samples, and a lock-step centring is too (its set-points hold from a step they name,
+``AxisReference.apply_at_step``), so the recorded moves are the ones the replayed centring commands. With other
+settings cycle 1 (before any move) is the comparison that means most; later cycles measure what the recorded
+moves did, and the replayed centring may not take the recorded table as settled on its own set-points.
 
 Refused with :class:`ReplayError` (exit 2): a path that is not a bag, a bag without ``/pickup/raw`` and
 ``/centring/status`` (another tool's, or a run without a centring), a parameter override of an unknown node.
@@ -174,7 +176,7 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
             row.update(replayed[i])
         else:
             row["message"] = ("not measured by the replay: its centring takes the recorded table as settled only "
-                              "on its own set-points, which the recorded moves reach to a few pm at best")
+                              "on its own set-points, and the recorded moves went elsewhere")
         if i < len(recorded):
             row["recorded_eccentricity_m"] = recorded[i]["eccentricity_m"]
             row["recorded_message"] = recorded[i]["message"]
