@@ -2,13 +2,15 @@
 
 Each run places the part at a random offset within +-2 mm (uniform in x and y) with a random form error (3 to 5
 harmonics of order 2-15, 10-300 nm each), runs the whole graph as separate processes (plant, two deadbeat
-controllers, pick-up estimator, centring) until the centring node reports CENTRED or FAILED, and prints one row:
+controllers, pick-up estimator, centring, and the recorder writing a bag, as ``run centring`` does; ``--no-record``
+leaves it out) until the centring node reports CENTRED or FAILED, and prints one row:
 the seed, the start, the cycles, the true and measured final eccentricity and their difference, the run's speed
 (simulated steps per wall second from the plant's start to the final status) beside the fan-out-2 ping-pong of
 the same executor and QoS measured just before the run (the lock-step ceiling of this machine at that moment,
 bench/pingpong.py) and their ratio, the largest estimator lag the centring saw and its pauses.
 
     scripts/with-env.sh python bench/centring.py [--runs 8] [--seed 100] [--rpm 30] [--sensor lvdt|potentiometer]
+                                                 [--no-record] [--json]
 
 Goals: true final eccentricity <= 0.1 um in <= 3 cycles from any start; measured and true agree to 20 nm
 (issue 6); no pause and an estimator lag <= 100 steps in every run (issue 12).
@@ -50,6 +52,9 @@ def main(argv=None) -> int:
     ap.add_argument("--rpm", type=float, default=30.0)
     ap.add_argument("--sensor", choices=("lvdt", "potentiometer"), default="lvdt")
     ap.add_argument("--max-cycles", type=int, default=5)
+    ap.add_argument("--no-record", action="store_true", help="run the graph without the recorder")
+    ap.add_argument("--live-streams", action="store_true",
+                    help="the job collects the 1 kHz streams live (as without a recorder) instead of from the bag")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
@@ -65,7 +70,8 @@ def main(argv=None) -> int:
                                 payload="AxisFeedback", fan_out=2)["round_trips_per_s"]
 
     rows = []
-    print(f"centring from random starts within +-2 mm, {args.sensor}, {args.rpm:g} rpm", file=sys.stderr)
+    print(f"centring from random starts within +-2 mm, {args.sensor}, {args.rpm:g} rpm, "
+          f"{'no recorder' if args.no_record else 'recorded'}", file=sys.stderr)
     print(f"{'seed':>5} {'start x,y (um)':>20} {'cycles':>6} {'true final (nm)':>16} {'measured (nm)':>14} "
           f"{'|diff| (nm)':>11} {'wall (s)':>8} {'steps/s':>8} {'pingpong':>8} {'ratio':>6} {'lag':>5} "
           f"{'pauses':>6}  result", file=sys.stderr)
@@ -81,7 +87,8 @@ def main(argv=None) -> int:
             ceiling = pingpong()
             t0 = time.monotonic()
             try:
-                s = run_centring(req, folder / "run")
+                s = run_centring(req, folder / "run", None if args.no_record else folder / "bag",
+                                 streams_from_bag=not args.live_streams)
             except Exception as exc:  # noqa: BLE001 - a failed run is a row of the table, not the end of it
                 s = {"centred": False, "message": f"run failed: {exc}", "cycles": -1,
                      "true_final_eccentricity_m": math.nan, "measured_final_eccentricity_m": math.nan,
@@ -105,7 +112,8 @@ def main(argv=None) -> int:
     true = np.array([r["true_final_eccentricity_m"] for r in rows])
     cycles = np.array([r["cycles"] for r in rows])
     diffs = np.array([r["difference_m"] for r in rows])
-    summary = {"runs": len(rows), "sensor": args.sensor, "rpm": args.rpm,
+    summary = {"runs": len(rows), "sensor": args.sensor, "rpm": args.rpm, "recorded": not args.no_record,
+               "streams": "live" if args.live_streams or args.no_record else "bag",
                "centred": int(sum(r["centred"] for r in rows)),
                "worst_true_final_eccentricity_m": float(np.nanmax(true)) if rows else math.nan,
                "max_cycles": int(cycles.max()) if rows else 0,

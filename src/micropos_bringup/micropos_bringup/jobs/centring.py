@@ -3,7 +3,9 @@
 The part is placed off-centre (``eccentricity_m`` on the table), the graph comes up, the plant
 runs in lock-step until the centring node reports CENTRED or FAILED. The job reads what the
 centring node believes (/centring/status) and what is true (/plant/truth), and the raw and
-estimated pick-up signals for the estimator's figure and the plots.
+estimated pick-up signals for the estimator's figure and the plots. A recorded run takes the three 1 kHz
+streams from its bag once the graph has stopped, and subscribes to none of them while it runs (each reader
+costs the loop a delivery per step); a run without a bag collects them live, as a paced consumer.
 
 ``run_centring(..., external=("plant",))`` runs the job against a plant started elsewhere (another
 host: docs/MULTI_HOST.md); :func:`centring_overrides` gives the parameters that plant must get.
@@ -23,6 +25,8 @@ from micropos_bringup.jobs.machine_files import MachineChoice, MachineFiles, wri
 
 STATE_CENTRED, STATE_FAILED, STATE_PAUSED = 3, 4, 5   # micropos_msgs/CentringStatus
 SETTLED_STEPS = 500  # the table counts as at rest for the estimator figure after 0.5 s with both slides stuck
+TAIL_STEPS = 100     # a recorded run goes on this many steps past the final status before the graph stops
+STREAM_TOPICS = ("/plant/truth", "/pickup/raw", "/pickup/estimate")
 
 
 #: the default centring tolerance per table sensor (m). The default law holds each axis within its hold band of
@@ -139,11 +143,14 @@ def centring_overrides(req: CentringRequest, files: MachineFiles | None = None) 
 
 
 def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = None, progress=None, *,
-                 external: tuple[str, ...] = (), on_job=None, live=None) -> dict:
+                 external: tuple[str, ...] = (), on_job=None, live=None, streams_from_bag: bool = True) -> dict:
     """Centre the part through the graph; ``external`` names nodes of :data:`CENTRING_NODES` run elsewhere;
     ``on_job(job)`` is called once the graph is up, before the run starts (a benchmark's own subscriptions);
-    ``live``: a :class:`~micropos_bringup.jobs.graph_job.LiveView` to serve the graph to Foxglove."""
+    ``live``: a :class:`~micropos_bringup.jobs.graph_job.LiveView` to serve the graph to Foxglove;
+    ``streams_from_bag``: with a ``bag_dir``, read the 1 kHz streams from the bag after the run (False: collect
+    them live as without a bag, to compare)."""
     from diagnostic_msgs.msg import DiagnosticArray
+    from rosgraph_msgs.msg import Clock
     from std_srvs.srv import Trigger
 
     from micropos_common import qos, topics
@@ -161,7 +168,9 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
         # a node on another host reads its own files: this host's paths mean nothing there
         overrides[name].pop("plant_file" if name == "plant" else "model_file", None)
     nodes = CENTRING_NODES
+    from_bag = bag_dir is not None and streams_from_bag
     s = _Streams()
+    plant_step = [-1]       # the plant's newest step on /clock (every few steps), for a recorded run's tail
     seen_cycles: set[tuple[int, int]] = set()
 
     compute: dict[str, dict[str, str]] = {}
@@ -180,9 +189,9 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
 
     with GraphJob(nodes, overrides, run_dir, bag_dir, progress, external=tuple(external), live=live) as job:
         node = job.node
-        # the job collects the 1 kHz streams for its summary and plots: it reports how far it has got, so that the
-        # paced plant waits for it rather than its keep-last queues dropping samples on a busy machine
-        reporter = ProgressReporter(node)
+        # without a bag the job collects the 1 kHz streams for its summary and plots: it reports how far it has got,
+        # so that the paced plant waits for it rather than its keep-last queues dropping samples on a busy machine
+        reporter = None if from_bag else ProgressReporter(node)
 
         def collected(callback):
             def take(msg) -> None:
@@ -194,7 +203,9 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
 
         node.create_subscription(CentringStatus, topics.CENTRING_STATUS, on_status, qos.STATUS_QOS)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS_QOS)
-        streams = [
+        node.create_subscription(Clock, topics.CLOCK, lambda m: plant_step.__setitem__(
+            0, round((m.clock.sec + 1e-9 * m.clock.nanosec) / 1e-3)), qos.CLOCK_QOS)
+        streams = [] if from_bag else [
             node.create_subscription(PlantTruth, topics.PLANT_TRUTH, collected(s.on_truth), qos.STREAM_QOS),
             node.create_subscription(PickupSample, topics.PICKUP_RAW, collected(s.on_raw), qos.STREAM_QOS),
             node.create_subscription(PickupEstimate, topics.PICKUP_ESTIMATE, collected(s.on_est), qos.STREAM_QOS)]
@@ -209,11 +220,12 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
         future = client.call_async(Trigger.Request())
         if not job.spin_until(future.done, 10.0) or not future.result().success:
             raise JobError(f"the centring node did not start: {future.result().message if future.done() else ''}")
-        job.start_plant(0, truth_readers=1, inputs=streams)
+        job.start_plant(0, truth_readers=0 if from_bag else 1, inputs=streams)
         run_t0 = time.monotonic()
         period = 1e-3
         limit_steps = int(req.timeout_sim_s / period)
-        job.spin_until(lambda: s.finished() or (s.truth_step and s.truth_step[-1] > limit_steps), 3600.0)
+        job.spin_until(lambda: s.finished() or max(plant_step[0], s.truth_step[-1] if s.truth_step else -1)
+                       > limit_steps, 3600.0)
         if not s.finished():
             raise JobError(f"centring did not finish within {req.timeout_sim_s:g} s of simulated time")
         run_wall_s = time.monotonic() - run_t0
@@ -222,10 +234,16 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
         # is more than their depth behind), so what has arrived when the status does may end a revolution early
         final = next(m for m in s.status if m.state in (STATE_CENTRED, STATE_FAILED))
         final_step = round((final.header.stamp.sec + 1e-9 * final.header.stamp.nanosec) / period)
-        job.spin_until(lambda: s.caught_up(final_step + 5), 30.0)
+        if from_bag:
+            # the recorder has the streams up to the final status and a little after once the plant is past it
+            job.spin_until(lambda: plant_step[0] >= final_step + TAIL_STEPS, 30.0)
+        else:
+            job.spin_until(lambda: s.caught_up(final_step + 5), 30.0)
         # each controller reports its compute times once a second (wall): wait for a report of the whole run
         job.spin_until(lambda: all(int(compute.get(a, {}).get("steps", "0")) >= final_step for a in topics.AXES
                                    if f"deadbeat_{a}" not in external), 5.0)
+    if from_bag:
+        streams_from(bag_dir, s)
     summary = summarise(req, s, Path(run_dir), bag_dir, files.plant.pickup.gain)
     summary.update(files.summary())
     if "plant" in external:
@@ -237,6 +255,22 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
     # simulated time of the run (start to final status) over the wall time it took
     summary["real_time_factor"] = final_step * period / run_wall_s if run_wall_s > 0 else math.nan
     return summary
+
+
+def streams_from(bag_dir: Path, s: _Streams) -> None:
+    """Fill ``s`` with the truth and the raw and estimated pick-up samples of a recorded run (micropos_bag's reader:
+    the CDR the recorder kept, decoded by the schemas it stored)."""
+    from micropos_bag.reader import BagError, BagReader, MessageDecoder
+
+    take = {"/plant/truth": s.on_truth, "/pickup/raw": s.on_raw, "/pickup/estimate": s.on_est}
+    try:
+        with BagReader(bag_dir) as reader:
+            present = [t for t in STREAM_TOPICS if t in {i.name for i in reader.topics}]
+            decoder = MessageDecoder([reader.topic(t) for t in present])
+            for m in reader.messages(present):
+                take[m.topic](decoder.decode(m))
+    except BagError as exc:
+        raise JobError(f"the run's bag {bag_dir} cannot be read back: {exc}") from exc
 
 
 def law_compute_of_both(compute: dict[str, dict[str, str]]) -> dict:
