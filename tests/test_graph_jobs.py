@@ -63,7 +63,7 @@ def _centring(run_dir):
     """One centring through the graph, recorded into ``run_dir / "bag"``: (summary, bag directory)."""
     from micropos_bringup.jobs.centring import CentringRequest, run_centring
 
-    req = CentringRequest(eccentricity_m=(4e-4, -3e-4), seed=2, rpm=30.0, max_cycles=4)
+    req = CentringRequest(eccentricity_m=(4e-4, -3e-4), seed=2, rpm=60.0, max_cycles=4)
     return run_centring(req, run_dir, run_dir / "bag"), run_dir / "bag"
 
 
@@ -183,7 +183,7 @@ def test_replay_of_the_recorded_centring_agrees_on_every_revolution_and_shows_a_
     assert same["recorded_first_cycle_eccentricity_m"] == recorded[0]
     said = [(st["steps_taken"], st["state"], st["message"][:90]) for st in same["statuses"][:6]]
     assert abs(same["first_cycle_difference_m"]) <= 1e-9, (said, same["pacing_stalls"])
-    assert same["node_settings"]["pickup_estimator"]["spindle_rpm"] == 30.0     # as the recording job set it
+    assert same["node_settings"]["pickup_estimator"]["spindle_rpm"] == 60.0     # as the recording job set it
     assert [c.get("recorded_eccentricity_m") for c in same["cycles"]] == recorded
     # and so does every later one: the recorded moves are those the replayed centring commands, for the same steps
     assert all(abs(c["difference_m"]) <= 1e-9 for c in same["cycles"]), same["cycles"]

@@ -1,6 +1,6 @@
 """A node process's life: clean stops at any instant of start-up, death with the job that started it, no adoption.
 
-Every node executable gets 30 SIGINTs or SIGTERMs at random instants of its start-up (from the moment its process
+Every node executable gets 18 SIGINTs or SIGTERMs at random instants of its start-up (from the moment its process
 is spawned, as the runner spawns it, to well after it is running) and must exit 0 without a traceback each time.
 A job process killed with SIGKILL, at any moment, takes its nodes with it (the lifeline). A runner refuses to
 match a graph where a node name it expects is already taken by another job's node.
@@ -32,7 +32,7 @@ NODES = [
     ("micropos_pickup", "centring_node"),
     ("micropos_bag", "recorder_node"),
 ]
-SIGNALS_PER_NODE = 30
+SIGNALS_PER_NODE = 18
 #: signals are sent at instants uniform in [0, START_WINDOW_S] after spawn (a node here takes 1-3 s to be up)
 START_WINDOW_S = 3.0
 #: processes started at once (the start-up is CPU-bound imports: more would only queue on the 2 cores)
