@@ -670,3 +670,39 @@ def test_the_first_revolution_depends_on_the_steps_taken_at_the_start_not_on_how
     # the set-point from 0.1 s after the revolution's last step
     assert runs[0][1][0] == 30 + 200
     assert len(runs[0][3]) == 1 and runs[0][3][0][2] == runs[0][1][-1] + 1 + 100
+
+
+def test_settling_ends_at_the_same_step_whichever_axis_state_comes_first():
+    # x settled from its first state; y only from step 45, so both are settled (20 steps each) at step 65; x's
+    # state of step 70 is a blip out of the hold band. In step order the settling ends at 65. With y's states 10
+    # steps late, x's blip comes before y's state of 65: judged as states arrive, x would be unsettled when y
+    # completes, and the settling would end 30 steps later. Judged step by step it ends at 65 either way, and the
+    # revolution starts at the first estimate after the dwell.
+    rig = Rig((3e-5, -2e-5))
+    centre = rig.geometry.centring_point
+    calls = []
+    for k in range(0, 500):
+        theta, rev = rig.spindle.angle_and_revolution(k)
+        calls.append((k, ("feed", (k, theta, rev, 1e-6 * math.cos(theta), True, False))))
+        if k % 5 == 0:
+            for i, a in enumerate("xy"):
+                ref = centre[i]
+                off = 1e-6 if (a == "y" and k < 45) or (a == "x" and k == 70) else 0.0
+                calls.append((k + (10 if a == "y" else 0), ("axis_state", (a, k, ref, ref + off, MODE_HOLD))))
+
+    def revolution_start(order) -> int:
+        cc = CentringController(rig.params, settle_samples=20, dwell_s=0.2)
+        started = False
+        for _, (name, args) in order:
+            actions = getattr(cc, name)(*args)
+            if name == "feed" and not started:
+                cc.start()
+                started = True
+            if any(isinstance(a, Status) and "measuring one revolution" in a.message for a in actions):
+                assert name == "feed"
+                return args[0]
+        raise AssertionError("no revolution started")
+
+    in_step_order = sorted(calls, key=lambda c: (c[1][1][0] if c[1][0] == "feed" else c[1][1][1]))
+    y_late = sorted(calls, key=lambda c: c[0])
+    assert revolution_start(in_step_order) == revolution_start(y_late) == 65 + 200

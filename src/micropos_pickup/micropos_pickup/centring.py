@@ -202,6 +202,9 @@ class _AxisTrack:
     mode: int = MODE_IDLE
     fault: bool = False
     settled_since: int | None = None   # step of the first of the consecutive settled states, None if not settled
+    # settling, judged in step order: (step, settled_since) of the states not judged yet, and the latest judged one
+    unjudged: deque = field(default_factory=deque)
+    judged: tuple[int, int | None] | None = None
     gap: int = 0                       # steps between this axis' last two states
     sum_position: float = 0.0          # over this axis' states of the revolution being measured
     n_position: int = 0
@@ -426,6 +429,8 @@ class CentringController:
         self._rev_first = self._rev_last = None
         for track in self._axes.values():
             track.settled_since = None
+            track.unjudged.clear()
+            track.judged = None
 
     def _enter_dwell(self, from_step: int) -> None:
         """Dwell until ``from_step + dwell_steps``: ``from_step`` is the step of the state that ended the settling
@@ -553,12 +558,28 @@ class CentringController:
             track.settled_since = None   # not settled, or unobserved for too long (a restarted controller, lost states)
         elif track.settled_since is None:
             track.settled_since = track.step
-        if all(t.settled_since is not None and t.step - t.settled_since + 1 >= self.settle_samples
-               for t in self._axes.values()):
-            self._note = ""
-            self._enter_dwell(track.step)
-            return []
-        return self._settle_timeout()
+        track.unjudged.append((track.step, track.settled_since))
+        # Both axes settled is judged step by step, at each step either axis sent a state, once both axes' states
+        # are in through it (as each axis stood at that step: its latest state up to it), so that the step the
+        # settling ends at does not depend on which axis' state came first (one axis may be settled at a step and
+        # not at a later one).
+        tracks = list(self._axes.values())
+        if any(t.step is None for t in tracks):
+            return self._settle_timeout()
+        known = min(t.step for t in tracks)
+        while True:
+            heads = [t.unjudged[0][0] for t in tracks if t.unjudged and t.unjudged[0][0] <= known]
+            if not heads:
+                return self._settle_timeout()
+            at = min(heads)
+            for t in tracks:
+                while t.unjudged and t.unjudged[0][0] <= at:
+                    t.judged = t.unjudged.popleft()
+            if all(t.judged is not None and t.judged[1] is not None
+                   and t.judged[0] - t.judged[1] + 1 >= self.settle_samples for t in tracks):
+                self._note = ""
+                self._enter_dwell(at)
+                return []
 
     def _settle_timeout(self) -> list:
         if self._now - self._phase_start > self.settle_timeout_steps:
