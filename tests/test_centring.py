@@ -706,3 +706,30 @@ def test_settling_ends_at_the_same_step_whichever_axis_state_comes_first():
     in_step_order = sorted(calls, key=lambda c: (c[1][1][0] if c[1][0] == "feed" else c[1][1][1]))
     y_late = sorted(calls, key=lambda c: c[0])
     assert revolution_start(in_step_order) == revolution_start(y_late) == 65 + 200
+
+
+def test_a_revolution_discarded_by_a_move_is_measured_again_at_the_same_step_whatever_the_order():
+    # The same streams as above, with x reporting MODE_APPROACH at step 800 of the first revolution: it is
+    # discarded and the table waited for again from step 800. With the states ahead of the estimates, the move is
+    # found when the revolution's samples reach step 800, after the states of the next steps came: the settling
+    # must judge those too, or it ends later than with the states behind.
+    rig = Rig((3e-5, -2e-5), state_every=10)
+    rig.cc = recorder = _RecordedInputs()
+    for _ in range(2 * rig.rev + 600):
+        rig.step()
+    calls = [(name, (*args[:4], MODE_APPROACH, *args[5:]) if name == "axis_state" and args[:2] == ("x", 800)
+              else args) for name, args in recorder.calls]
+
+    def step_of(call):
+        name, args = call
+        return args[1] if name == "axis_state" else args[0]
+
+    def delayed(by):
+        return sorted(calls, key=lambda c: step_of(c) + (by if c[0] == "axis_state" else 0))
+
+    runs = [_first_decision(order, 0, rig.params) for order in (calls, delayed(30), delayed(-30))]
+    for started, steps, eccentricity, sent in runs:
+        assert started == 1
+        assert steps[0] == runs[0][1][0] and eccentricity == runs[0][2] and sent == runs[0][3]
+    # settled again from the state of step 800 over 20 steps (the states of 820), then the dwell
+    assert runs[0][1][0] == 820 + 200

@@ -205,6 +205,9 @@ class _AxisTrack:
     # settling, judged in step order: (step, settled_since) of the states not judged yet, and the latest judged one
     unjudged: deque = field(default_factory=deque)
     judged: tuple[int, int | None] | None = None
+    # every state as it came, (step, reference, position, mode, gap): a settling that begins at a step some states
+    # of which came already judges them too
+    history: deque = field(default_factory=lambda: deque(maxlen=RECENT_STATES))
     gap: int = 0                       # steps between this axis' last two states
     sum_position: float = 0.0          # over this axis' states of the revolution being measured
     n_position: int = 0
@@ -427,10 +430,18 @@ class CentringController:
         self._phase_start: int | None = from_step
         self._rev = None
         self._rev_first = self._rev_last = None
-        for track in self._axes.values():
+        for axis, track in self._axes.items():
             track.settled_since = None
             track.unjudged.clear()
             track.judged = None
+            if from_step is not None:
+                # the states of the phase's steps that came before it began (the states run ahead of the
+                # estimates, and a move is found when the revolution's samples reach its step)
+                for state in track.history:
+                    if state[0] >= from_step:
+                        self._note_settled(axis, track, *state)
+        if from_step is not None:
+            self._judge_settling()
 
     def _enter_dwell(self, from_step: int) -> None:
         """Dwell until ``from_step + dwell_steps``: ``from_step`` is the step of the state that ended the settling
@@ -504,6 +515,7 @@ class CentringController:
         pulse = int(mode == MODE_BREAKAWAY and previous_mode != MODE_BREAKAWAY)
         track.gap = step - track.step if track.step is not None else 0
         track.step, track.reference, track.position, track.mode, track.fault = step, reference, position, mode, fault
+        track.history.append((step, reference, position, mode, track.gap))
         self._now = max(self._now, step)
         self._steps_taken = self._now + 1
         if self.running and self._newest_estimate_step is not None:
@@ -540,37 +552,47 @@ class CentringController:
                                                    f"estimator (cycle {self._cycle})")]
         return []
 
-    def _settled(self, axis: str, track: _AxisTrack) -> bool:
+    def _settled(self, axis: str, reference: float, position: float, mode: int) -> bool:
         sent = None if self._sent is None else self._sent[AXES.index(axis)]
-        if sent is not None and abs(track.reference - sent) > 1e-12:
+        if sent is not None and abs(reference - sent) > 1e-12:
             return False
-        error = abs(track.reference - track.position)
+        error = abs(reference - position)
         if error < self.settle_band_m:
             return True
-        if track.mode == MODE_HOLD and error < self.hold_band_m:
+        if mode == MODE_HOLD and error < self.hold_band_m:
             return True
-        return sent is None and track.mode == MODE_IDLE
+        return sent is None and mode == MODE_IDLE
+
+    def _note_settled(self, axis: str, track: _AxisTrack, step: int, reference: float, position: float, mode: int,
+                      gap: int) -> None:
+        """One state of the settling's steps, in its axis' order: is the axis settled, and since which step."""
+        if not self._settled(axis, reference, position, mode) or gap > max(self.settle_samples, MAX_STATE_GAP_STEPS):
+            track.settled_since = None   # not settled, or unobserved for too long (a restarted controller, lost states)
+        elif track.settled_since is None:
+            track.settled_since = step
+        track.unjudged.append((step, track.settled_since))
 
     def _settling(self, axis: str, track: _AxisTrack) -> list:
         if track.step < self._phase_start:
             return self._settle_timeout()    # a state of a step taken before the phase began
-        if not self._settled(axis, track) or track.gap > max(self.settle_samples, MAX_STATE_GAP_STEPS):
-            track.settled_since = None   # not settled, or unobserved for too long (a restarted controller, lost states)
-        elif track.settled_since is None:
-            track.settled_since = track.step
-        track.unjudged.append((track.step, track.settled_since))
-        # Both axes settled is judged step by step, at each step either axis sent a state, once both axes' states
-        # are in through it (as each axis stood at that step: its latest state up to it), so that the step the
-        # settling ends at does not depend on which axis' state came first (one axis may be settled at a step and
-        # not at a later one).
+        self._note_settled(axis, track, track.step, track.reference, track.position, track.mode, track.gap)
+        if self._judge_settling():
+            return []
+        return self._settle_timeout()
+
+    def _judge_settling(self) -> bool:
+        """Both axes settled is judged step by step, at each step either axis sent a state, once both axes' states
+        are in through it (as each axis stood at that step: its latest state up to it), so that the step the
+        settling ends at does not depend on which axis' state came first (one axis may be settled at a step and
+        not at a later one). True when it ended (then DWELL)."""
         tracks = list(self._axes.values())
         if any(t.step is None for t in tracks):
-            return self._settle_timeout()
+            return False
         known = min(t.step for t in tracks)
         while True:
             heads = [t.unjudged[0][0] for t in tracks if t.unjudged and t.unjudged[0][0] <= known]
             if not heads:
-                return self._settle_timeout()
+                return False
             at = min(heads)
             for t in tracks:
                 while t.unjudged and t.unjudged[0][0] <= at:
@@ -579,7 +601,7 @@ class CentringController:
                    and t.judged[0] - t.judged[1] + 1 >= self.settle_samples for t in tracks):
                 self._note = ""
                 self._enter_dwell(at)
-                return []
+                return True
 
     def _settle_timeout(self) -> list:
         if self._now - self._phase_start > self.settle_timeout_steps:
