@@ -223,26 +223,3 @@ def test_the_pace_window_holds_the_plant_for_its_slowest_consumer_and_changes_no
         [(k, p) for k, p in early if k > (p if p is not None else 0) + window][:5]
     assert max(k for k, _, _ in seen) >= STEPS - 1  # it ran on once the slow consumer was taken as absent
     np.testing.assert_array_equal(paced, unpaced)
-
-
-def test_an_axis_that_lost_the_first_feedback_gets_it_again_and_the_run_goes_on_without_a_timeout(ros, launch_node):
-    """A reader can match the plant's writer on its own side a moment after the plant's side: it loses the run's
-    first feedback, and the plant used to wait its 2 s command timeout and then run on without that axis (a CI
-    identification lost axis y so). Here y ignores the first copy of step 0; the plant sends it again, y answers,
-    and no command is missing. x, which answered, gets no second copy."""
-    plant = launch_node("micropos_plant", "plant_node")
-    received = {0: 0, 1: 0}
-
-    def first_copy_lost(i: int, step: int) -> bool:
-        if step == 0:
-            received[i] += 1
-            return i == 1 and received[1] == 1
-        return False
-
-    driver = LockStepDriver(ros, skip=first_copy_lost)
-    truth = driver.run(30)
-    statuses = driver.statuses()
-    assert not any("command missing" in k for k in statuses), statuses
-    assert received == {0: 1, 1: 2}
-    assert sorted({t.step for t in truth}) == list(range(31))
-    assert plant.stop() == 0

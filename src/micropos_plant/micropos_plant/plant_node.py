@@ -6,11 +6,6 @@ to ``/table/{x,y}/command``; services ``/plant/start`` (micropos_msgs/StartRun) 
 
 A run's first step goes out once every reader the graph shows on the plant's streams has matched the plant's
 writers (at most ``READERS_WAIT_S``, then with a warning on /diagnostics): a reader matched late would miss it.
-That is the writers' side of the match only; a controller whose own reader matched a moment later loses the first
-feedback, and the run would wait ``command_timeout_s`` for it and then step on without that axis. So an axis that
-has not answered the run's first step within ``FIRST_STEP_RESEND_S`` is sent that step's feedback again, every
-``FIRST_STEP_RESEND_S``, until it answers or the timeout (seen: a CI run's identification lost axis y's first
-steps so).
 
 Lock-step protocol (``mode: lock-step``, the default): after ``/plant/start`` the plant publishes everything
 for step k (/clock t_k first, on every ``clock_period_steps``-th step and on the first: the nodes' clocks need
@@ -70,8 +65,6 @@ from micropos_plant.params import ParameterError, load_params
 STALL_S = 0.5
 """A gap this long between two runs of the 50 ms command-timeout check means the plant's own process was stalled."""
 READERS_WAIT_S = 10.0
-FIRST_STEP_RESEND_S = 0.2
-"""A run's first step: an axis that has not answered within this (wall s) gets its feedback again (and again)."""
 """A run's first step waits at most this long (wall time) until every reader the graph shows on the plant's
 streams has matched the plant's writer: DDS matching can lag the graph under load, and a reader matched late
 misses step 0 (seen: a test's /plant/truth one row short); and until each consumer named in pace_consumers has
@@ -167,8 +160,6 @@ class PlantNode(Node):
         self.end_step: int | None = None
         self.pending: list[float | None] = [None, None]
         self.absent = [False, False]
-        self.feedback_sent: list[AxisFeedback | None] = [None, None]   # this step's, for a first-step resend
-        self.first_resends = 0
         self.latest = [0.0, 0.0]
         self.wait_since = 0.0
         self.last_check: float | None = None
@@ -332,12 +323,6 @@ class PlantNode(Node):
                                     "without waiting for it until it reports again")
                 self._publish_or_hold()
             return
-        if (self.running and self.mode == "lock-step" and self.machine.k == self.run_start_step
-                and now - self.wait_since >= FIRST_STEP_RESEND_S * (self.first_resends + 1)):
-            self.first_resends += 1
-            for i in (0, 1):
-                if self.pending[i] is None and not self.absent[i] and self.feedback_sent[i] is not None:
-                    self.feedback_pubs[i].publish(self.feedback_sent[i])
         if not self.running or now - self.wait_since < self.command_timeout_s:
             return
         missing = [i for i in (0, 1) if self.pending[i] is None]
@@ -446,7 +431,6 @@ class PlantNode(Node):
             fb.at_lower_stop = s.x_at_lower_stop if i == 0 else s.y_at_lower_stop
             fb.at_upper_stop = s.x_at_upper_stop if i == 0 else s.y_at_upper_stop
             self.feedback_pubs[i].publish(fb)
-            self.feedback_sent[i] = fb
         raw = PickupSample()
         _stamp(raw.header.stamp, t_ns)
         raw.header.frame_id = "spindle"
@@ -456,7 +440,6 @@ class PlantNode(Node):
         raw.deflection = s.pickup_measured
         raw.over_range = s.over_range
         self.raw_pub.publish(raw)
-        self.first_resends = 0
         if s.step % self.truth_period_steps == 0:
             self.publish_truth(s)
 
