@@ -164,7 +164,8 @@ def test_watchdog_set_at_run_time_counts_steps_so_a_sparse_clock_fakes_no_stale_
     assert len({t.step for t in truth}) >= 600
     statuses = driver.statuses()
     assert "deadbeat: stale feedback" not in statuses, statuses      # no fault while every sample came
-    assert not any("plant: command missing" in k for k in statuses), statuses   # and x answered every step
+    assert not any("plant: command missing" in k for k in statuses), (statuses, ctl.output())  # x answered each step
+    assert "plant: readers not matched" not in statuses, statuses   # x said READY: the first step did not time out
     # a sample 20 steps old is stale for a 5-period watchdog (50 would have called it out of order instead)
     fake = AxisFeedback(step=truth[-1].step - 20, position=0.0025)
     fake.header.frame_id = "x"

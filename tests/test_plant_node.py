@@ -109,6 +109,25 @@ def test_start_twice_is_refused(ros, launch_node, steps):
     assert not f2.result().accepted and "already" in f2.result().message
 
 
+def test_the_first_step_waits_for_every_node_answering_an_axis_to_say_its_feedback_reader_matched(ros, launch_node):
+    # A node that reads x's feedback and writes x's commands, and never says READY, holds the first step for the
+    # plant's readers_wait_s; the warning then names it, and not the driver, which said READY.
+    from micropos_common import qos, topics
+    from micropos_msgs.msg import AxisCommand, AxisFeedback
+
+    launch_node("micropos_plant", "plant_node", "-p", "readers_wait_s:=1.0")
+    # created before the driver: discovery announces one participant's endpoints in order, so the plant, which
+    # answers the driver's start and has matched its truth reader, has seen these by then
+    silent = ros.node("silent_answerer")
+    silent.create_publisher(AxisCommand, topics.command_topic("x"), qos.STREAM_QOS)
+    silent.create_subscription(AxisFeedback, topics.feedback_topic("x"), lambda m: None, qos.STREAM_QOS)
+    driver = LockStepDriver(ros)
+    driver.run(20)
+    waited = driver.statuses().get("plant: readers not matched", "")
+    assert "silent_answerer's READY" in waited, driver.statuses()
+    assert "driver" not in waited, waited
+
+
 def test_an_absent_controller_is_waited_for_once_then_held_at_zero(ros, launch_node):
     plant = launch_node("micropos_plant", "plant_node", "-p", "command_timeout_s:=0.5")
     # x never answers: the plant waits 0.5 s once, then holds x at 0 V without waiting again

@@ -89,7 +89,7 @@ def test_micropos_node_prints_the_command_line_the_runner_starts(monkeypatch, tm
     assert "ros__parameters" in yaml.safe_load(pfile.read_text())["plant"]
     assert argv[argv.index("-r") + 1] == "__node:=plant"
     pairs = [argv[i + 1] for i, a in enumerate(argv) if a == "-p"]
-    wiring = ["pace_window_steps", "pace_consumers"]   # the plant as the whole graph paces it
+    wiring = ["pace_window_steps", "pace_consumers", "controllers"]   # as the whole graph paces and wires it
     assert sorted(p.split(":=")[0] for p in pairs) == sorted([*given, *wiring])
     # discovery: the runner's default unless the environment says otherwise
     assert got["env"]["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
@@ -107,10 +107,11 @@ def test_micropos_node_applies_the_jobs_lock_step_rule(tmp_path):
     from micropos_bringup.runner import config_dir
 
     # the consumers pacing the plant depend on the nodes present: these are the whole graph's
-    job = GraphJob(("plant", "deadbeat_y", "pickup_estimator", "centring"), {"deadbeat_y": {"sensor": "lvdt"}},
-                   tmp_path)
+    # (and the controllers a lock-step plant waits for: both axes')
+    job = GraphJob(("plant", "deadbeat_x", "deadbeat_y", "pickup_estimator", "centring"),
+                   {"deadbeat_y": {"sensor": "lvdt"}}, tmp_path)
     cfg = config_dir()
-    for spec, overrides in zip(job.specs, ({}, {"sensor": "lvdt"}, {}, {}), strict=True):
+    for spec, overrides in zip(job.specs, ({}, {}, {"sensor": "lvdt"}, {}, {}), strict=True):
         argv, _env = node_command(spec.name, overrides)
         assert argv[1:] == spec.ros_args(cfg), spec.name
         assert ("use_sim_time:=true" in argv) == (spec.name != "plant")

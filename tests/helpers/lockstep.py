@@ -33,9 +33,14 @@ class LockStepDriver:
         self.cmd_pubs = [self.node.create_publisher(AxisCommand, topics.command_topic(a), qos.STREAM_QOS)
                          for a in topics.AXES]
         self.AxisCommand = AxisCommand
-        for i, a in enumerate(topics.AXES):
-            self.node.create_subscription(AxisFeedback, topics.feedback_topic(a),
-                                          lambda m, i=i: self.on_feedback(i, m), qos.STREAM_QOS)
+        feedback_subs = [self.node.create_subscription(AxisFeedback, topics.feedback_topic(a),
+                                                       lambda m, i=i: self.on_feedback(i, m), qos.STREAM_QOS)
+                         for i, a in enumerate(topics.AXES)]
+        from micropos_common.progress import ProgressReporter
+
+        # as a controller does: READY once its feedback readers and command writers have matched the plant
+        self.readiness = ProgressReporter(self.node)
+        self.readiness.announce_when_matched(feedback_subs, self.cmd_pubs)
         self.truth_sub = self.node.create_subscription(PlantTruth, topics.PLANT_TRUTH, self.truth.append,
                                                        qos.STREAM_QOS)
         from diagnostic_msgs.msg import DiagnosticArray
@@ -46,6 +51,7 @@ class LockStepDriver:
         self.StartRun = StartRun
 
     def on_feedback(self, i: int, msg) -> None:
+        self.readiness.inputs_flowing()
         if self.skip is not None and self.skip(i, msg.step):
             return
         cmd = self.AxisCommand()

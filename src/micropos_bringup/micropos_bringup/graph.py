@@ -107,6 +107,14 @@ def graph(nodes: tuple[str, ...] = NODE_NAMES, overrides: dict[str, dict] | None
                 specs[name] = NodeSpec(**{**spec.__dict__, "publishes": (*spec.publishes, topics.PLANT_PROGRESS)})
         plant = specs["plant"]
         specs["plant"] = NodeSpec(**{**plant.__dict__, "parameters": {**plant.parameters, **pacing}})
+    # A lock-step plant's first step waits for its controllers' READY (their feedback reader and command writer
+    # matched on their side): named here, it waits for them even before its own view of the graph shows them.
+    if "plant" in nodes and plant_over.get("mode", "lock-step") == "lock-step":
+        controllers = [n for n in ("deadbeat_x", "deadbeat_y") if n in nodes]
+        if controllers:
+            plant = specs["plant"]
+            specs["plant"] = NodeSpec(**{**plant.__dict__,
+                                         "parameters": {**plant.parameters, "controllers": ",".join(controllers)}})
     # A recording recorder subscribes to everything the others publish: the runner then waits for it too, and a
     # run does not start before the recorder hears every stream. (Without a bag_dir it records nothing.)
     if overrides.get("recorder", {}).get("bag_dir"):

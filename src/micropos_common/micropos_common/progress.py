@@ -7,12 +7,20 @@ consumer has taken in the plant's samples of ``step`` sends ``(consumer = node n
 k - N (plant_node's docstring), so a consumer that falls behind holds the plant instead of losing samples
 (keep-last 1000 queues drop what is more than a second behind). ``period_steps`` must stay well below N.
 
-``announce_when_matched(subscriptions)``: until the consumer takes its first sample, every ``READY_PERIOD_S`` of wall
-time, report ``READY`` once each of ``subscriptions`` has matched a publisher on the consumer's own side
-(``get_publisher_count``). A paced plant holds a run's first step until each consumer it waits for is ready: its
-own writers matching a reader says nothing about the reader having matched them, and a reader that matched late
-lost the first samples (the estimator lost steps 0-50 of most centrings, the centring could then report nothing,
-and the plant waited its 2 s timeout and ran on unpaced). Repeated, because a report can be lost the same way.
+``announce_when_matched(subscriptions, publishers=())``: until the consumer takes its first sample, every
+``READY_PERIOD_S`` of wall time, report ``READY`` once each of ``subscriptions`` has matched, on the consumer's own
+side, every publisher the graph shows on its topic (``get_publisher_count``), and each of ``publishers`` every
+subscription. A paced plant holds a run's first step until each consumer it waits for is ready: its own writers
+matching a reader says nothing about the reader having matched them, and a reader that matched late lost the first
+samples (the estimator lost steps 0-50 of most centrings, the centring could then report nothing, and the plant
+waited its 2 s timeout and ran on unpaced). Repeated, because a report can be lost the same way.
+
+A lock-step controller (or a test's driver) answers the plant's feedback and reports no steps. It announces READY
+the same way, for its feedback reader and its command writer (a writer that has not matched the plant's reader on
+its own side sends it nothing), and calls ``inputs_flowing()`` at its first sample to stop repeating it. The plant
+holds the first step until every node that both reads an axis' feedback and writes its commands has said READY
+(plant_node's docstring): step 0 or its command lost to a match made late left the plant waiting 2 s for the
+command, then running on with that axis at 0 V (one CI run in three).
 """
 
 from __future__ import annotations
@@ -38,21 +46,34 @@ class ProgressReporter:
         self._sent: int | None = None
         self._ready_timer = None
         self._inputs: tuple = ()
+        self._outputs: tuple = ()
+        self._flowing = False
 
-    def announce_when_matched(self, subscriptions) -> None:
-        """Report READY (repeated, wall clock) once every one of ``subscriptions`` has a matched publisher, until
-        the first :meth:`taken`."""
+    def announce_when_matched(self, subscriptions, publishers=()) -> None:
+        """Report READY (repeated, wall clock) once every one of ``subscriptions`` has matched, on this node's side,
+        every publisher the graph shows on its topic (at least one), and every one of ``publishers`` every
+        subscription (at least one), until the first :meth:`taken` or :meth:`inputs_flowing`. Every, not any: a
+        test's own feedback writer matched first made a controller READY before the plant's writer had matched."""
         self._inputs = tuple(subscriptions)
+        self._outputs = tuple(publishers)
         if self._ready_timer is None:
             self._ready_timer = self._node.create_timer(READY_PERIOD_S, self._announce,
                                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
 
+    def inputs_flowing(self) -> None:
+        """The first sample has come: READY is no longer repeated (a consumer that reports steps need not call this:
+        its first :meth:`taken` does the same)."""
+        self._flowing = True
+
     def _announce(self) -> None:
-        if self._sent is not None:
+        if self._sent is not None or self._flowing:
             self._node.destroy_timer(self._ready_timer)
             self._ready_timer = None
             return
-        if all(sub.get_publisher_count() > 0 for sub in self._inputs):
+        node = self._node
+        if (all(0 < sub.get_publisher_count() >= node.count_publishers(sub.topic_name) for sub in self._inputs)
+                and all(0 < pub.get_subscription_count() >= node.count_subscribers(pub.topic_name)
+                        for pub in self._outputs)):
             msg = Progress(consumer=self.consumer, step=Progress.READY)
             msg.header.stamp = self._node.get_clock().now().to_msg()
             self._pub.publish(msg)

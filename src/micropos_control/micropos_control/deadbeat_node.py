@@ -5,7 +5,8 @@ applied just before the feedback of that step is answered: :mod:`micropos_contro
 ``/table/<axis>/command`` (answering each feedback sample with the same step index) and
 ``/table/<axis>/controller_state`` (every step while the law works; while it idles or holds, every
 ``state_period_steps`` steps and at once on a change of mode, message or set-point); rejections and faults on
-``/diagnostics``.
+``/diagnostics``; ``Progress.READY`` on ``/plant/progress`` (every 50 ms, from its feedback reader's and command
+writer's match to its first sample: the lock-step plant's first step waits for it, :mod:`micropos_common.progress`).
 ``ros2 run micropos_control deadbeat_node --ros-args -p axis:=x``.
 
 Guarantees (the law's core asserts the first): the command never exceeds ``saturation_v``; a NaN, infinite or
@@ -46,6 +47,7 @@ from micropos_common import qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
+from micropos_common.progress import ProgressReporter
 from micropos_common.step_clock import StepClock
 from micropos_control.compute_stats import COMPUTE_STATUS, ComputeHistogram
 from micropos_control.interface import MeasurementError, Mode, SetpointError
@@ -96,6 +98,11 @@ class DeadbeatNode(Node):
                                                      self.on_feedback, qos.STREAM_QOS)
         self.reference_sub = self.create_subscription(AxisReference, topics.reference_topic(self.axis),
                                                       self.on_reference, qos.LATCHED_QOS)
+        # READY on /plant/progress once the feedback reader and the command writer have matched the plant on this
+        # side: a lock-step plant holds its first step for it (step 0 or its command lost to a match made late left
+        # the plant waiting 2 s for the command, then running on with this axis at 0 V)
+        self.readiness = ProgressReporter(self)
+        self.readiness.announce_when_matched([self.feedback_sub], [self.command_pub])
         self.last_step: int | None = None
         self.scheduled = ScheduledReference()   # a set-point waiting for its apply_at_step
         self.last_feedback_ns: int | None = None
@@ -229,6 +236,8 @@ class DeadbeatNode(Node):
             out = self.controller.fault(f"at the {side} end stop: 0 V instead of pushing into it")
         self._publish(msg.step, msg.header.stamp, out, t0, c0)
         # after the command: the watchdog's bookkeeping (a read of the node's clock) does not delay it
+        if self.last_feedback_ns is None:
+            self.readiness.inputs_flowing()
         self.last_feedback_ns = self.get_clock().now().nanoseconds
 
     def _report_law_fault(self, out) -> None:

@@ -5,7 +5,13 @@ to ``/table/{x,y}/command``; services ``/plant/start`` (micropos_msgs/StartRun) 
 ``/plant/set_part_pose`` (micropos_msgs/SetPartPose); faults and rejected inputs on ``/diagnostics``.
 
 A run's first step goes out once every reader the graph shows on the plant's streams has matched the plant's
-writers (at most ``READERS_WAIT_S``, then with a warning on /diagnostics): a reader matched late would miss it.
+writers, the plant's command readers have matched every command writer the graph shows, and, in lock-step, every
+node that both reads an axis' feedback and writes its commands (a controller, a test's driver; and every node
+named in ``controllers``, which the graph sets, as this node's view of the graph may lag) has said
+``Progress.READY`` on ``/plant/progress`` (its feedback reader and command writer matched on its own side,
+:mod:`micropos_common.progress`). It waits at most ``readers_wait_s`` (default ``READERS_WAIT_S``), then starts
+with a warning on /diagnostics. A reader matched late would miss step 0 (a controller that did left the plant
+waiting ``command_timeout_s`` for its command, then running on with that axis at 0 V).
 
 Lock-step protocol (``mode: lock-step``, the default): after ``/plant/start`` the plant publishes everything
 for step k (/clock t_k first, on every ``clock_period_steps``-th step and on the first: the nodes' clocks need
@@ -105,6 +111,13 @@ class PlantNode(Node):
                              "comma-separated) waited for from a run's first step, before their first report",
                              read_only=True)
         self.pace_consumers = tuple(n.strip() for n in consumers.split(",") if n.strip())
+        controllers = p.string("controllers", "", "lock-step: the nodes answering the feedback (node names, "
+                               "comma-separated): a run's first step waits for each one's READY, whether this "
+                               "node's view of the graph shows it yet or not", read_only=True)
+        self.controllers = tuple(n.strip() for n in controllers.split(",") if n.strip())
+        self.readers_wait_s = p.float("readers_wait_s", READERS_WAIT_S, 0.0, 600.0,
+                                      "wall time a run's first step waits at most for its readers to match and "
+                                      "its controllers to say READY (then it starts, with a warning)")
         p.int("realtime_priority", 0, 0, 98, "SCHED_FIFO priority of every thread of this process (0: normal "
               "scheduling; needs CAP_SYS_NICE or an rtprio limit)", read_only=True)
         rpm = p.float("spindle_rpm", 6.0, 0.1, 60.0, "spindle speed (rpm)", read_only=True)
@@ -145,7 +158,7 @@ class PlantNode(Node):
         self.ready_consumers: set[str] = set()      # consumers that said READY or reported a step (inputs matched)
         self.held_since: float | None = None        # wall time since which the next step waits for a consumer
         self.run_start_step = 0
-        if self.pace_window_steps and self.mode == "lock-step":
+        if self.mode == "lock-step":   # READY from the controllers; with a pace window, the consumers' steps too
             self.progress_sub = self.create_subscription(Progress, topics.PLANT_PROGRESS, self.on_progress,
                                                          qos.STREAM_QOS)
         self.start_srv = self.create_service(StartRun, topics.START_RUN_SERVICE, self.on_start)
@@ -241,14 +254,24 @@ class PlantNode(Node):
                 shown = max(shown, self.truth_readers)      # the caller's own readers, shown or not yet
             if matched < shown:
                 out.append(f"{pub.topic_name} {matched} of {shown}")
-        if self.pace_window_steps and self.mode == "lock-step":
+        if self.mode != "lock-step":
+            return out
+        if self.pace_window_steps:
             out += [f"{c}'s inputs" for c in self.pace_consumers if c not in self.ready_consumers]
-        return out
+        answerers = set(self.controllers)
+        for i, axis in enumerate(topics.AXES):
+            command, feedback = topics.command_topic(axis), topics.feedback_topic(axis)
+            shown, matched = self.count_publishers(command), self.command_subs[i].get_publisher_count()
+            if matched < shown:          # our reader's side of the match: a command sent before it is lost
+                out.append(f"{command} writers {matched} of {shown}")
+            writers = {e.node_name for e in self.get_publishers_info_by_topic(command)}
+            answerers |= writers & {e.node_name for e in self.get_subscriptions_info_by_topic(feedback)}
+        return out + [f"{name}'s READY" for name in sorted(answerers - self.ready_consumers)]
 
     def _begin_when_matched(self) -> None:
         """Start the accepted run once every reader the graph shows has matched (at most READERS_WAIT_S)."""
         unmatched = self._unmatched_readers()
-        if unmatched and time.monotonic() - self.start_wait_since < READERS_WAIT_S:
+        if unmatched and time.monotonic() - self.start_wait_since < self.readers_wait_s:
             if self.start_timer is None:
                 self.start_timer = self.create_timer(0.002, self._begin_when_matched, clock=self.wall)
             return
@@ -257,7 +280,8 @@ class PlantNode(Node):
             self.start_timer = None
         if unmatched:
             self.diag.reject("readers not matched", f"run from step {self.machine.k} started after "
-                                                    f"{READERS_WAIT_S} s still waiting for: {', '.join(unmatched)} "
+                                                    f"{self.readers_wait_s} s still waiting for: "
+                                                    f"{', '.join(unmatched)} "
                                                     "(readers matched, or a consumer READY): they may miss its "
                                                     "first messages")
         self.starting = False
@@ -368,6 +392,8 @@ class PlantNode(Node):
         step, consumer = int(msg.step), str(msg.consumer)[:100] or "(unnamed)"
         if step == Progress.READY:      # its inputs have matched: a run may start
             self.ready_consumers.add(consumer)
+            return
+        if not self.pace_window_steps:  # unpaced: only READY counts
             return
         if step == Progress.WITHDRAW:   # done: no longer waited for
             self.pacers.pop(consumer, None)
