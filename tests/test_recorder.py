@@ -103,7 +103,9 @@ def _record_lock_step_run(ros, launch_node, bag_dir: Path, extra_args=(), kill_a
     recorder = launch_node("micropos_bag", "recorder_node", "-p", f"bag_dir:={bag_dir}", *extra_args)
     driver = LockStepDriver(ros)
     witness = Witness(ros, watched)
-    _wait_recorder_subscribed(ros, probe, [*watched, topics.reference_topic("x"), topics.DIAGNOSTICS])
+    # /plant/progress: the driver's READY, as a controller says it
+    _wait_recorder_subscribed(ros, probe, [*watched, topics.reference_topic("x"), topics.DIAGNOSTICS,
+                                           topics.PLANT_PROGRESS])
     if kill_at is None:
         driver.run(STEPS)
     else:
@@ -138,7 +140,7 @@ def test_lock_step_run_is_recorded_message_for_message(ros, launch_node, tmp_pat
     log = recorder.output()
     assert "0 messages lost" in log, log
     reference_topic = topics.reference_topic("x")
-    expected_topics = {*watched, reference_topic, topics.DIAGNOSTICS}
+    expected_topics = {*watched, reference_topic, topics.DIAGNOSTICS, topics.PLANT_PROGRESS}
 
     # every step of every lock-step topic once (the protocol: steps 0..N-1, truth also after the last step)
     steps = {name: [deserialize_message(raw, watched[name][1]) for raw in raws] for name, raws in witness.got.items()
