@@ -1,7 +1,7 @@
 """Run kinds through the graph (real processes over Fast DDS), each against a value the job does not compute.
 
 * rotating-table centring from (1234.5, -876.5) um, as ``./micropos run centring --machine rotating-table
-  --eccentricity-um 1234.5,-876.5`` (at 30 rpm; the CLI's default is 10): the true final eccentricity from /plant/truth
+  --eccentricity-um 1234.5,-876.5`` (at 60 rpm; the CLI's default is 10): the true final eccentricity from /plant/truth
   is within the 0.1 um tolerance, the measured one agrees with it to 20 nm (plus what the table moved while
   the final revolution was measured, see below), and the table has moved by minus
   the placement offset (the rotating table carries the slides, so the correction is the offset itself);
@@ -13,9 +13,9 @@
 
 Both also check their plots against the streams of the run (tests/test_plots.py's reading-back): each cycle's
 eccentricity is on the eccentricity plot, the first at the true initial offset from /plant/truth.
-Each takes 20-30 s of wall time here (60-70 s at 10 rpm). The paper's 12-orientation separation at the
-machine's 6 rpm takes minutes: ``bench/run_kinds.py`` runs it (with these two) and prints its residuals against
-the truth.
+Each takes about 20 s of wall time here (35-45 s at 30 rpm, 60-70 s at 10 rpm). The paper's 12-orientation
+separation at the machine's 6 rpm takes minutes: ``bench/run_kinds.py`` runs it (with these two) and prints its
+residuals against the truth.
 """
 
 from __future__ import annotations
@@ -30,9 +30,9 @@ pytestmark = requires_ros
 
 TOLERANCE_M = 1e-7
 AGREEMENT_M = 2e-8
-# the spindle at 30 rpm (the machine's is 6): a revolution is 2 s of simulated time, a centring about 8 s; at 10 rpm
-# these two runs took a fifth of the suite's time (bench/run_kinds.py runs them at any speed)
-RPM = 30.0
+# the spindle at 60 rpm (the machine's is 6): a revolution is 1 s of simulated time, a centring about 4 s; at 10 rpm
+# these two runs took a fifth of the suite's time, at 30 rpm 70 s (bench/run_kinds.py runs them at any speed)
+RPM = 60.0
 PER_REVOLUTION = round(60.0 / RPM / 1e-3)
 
 
@@ -143,7 +143,7 @@ def test_potentiometer_centring(tmp_path, monkeypatch):
     check_agreement(s, summary, PER_REVOLUTION)
     # the axes were read by the potentiometer: its sensor code and the ADC's grid lo + q * code
     pot = load_params().sensors.potentiometer
-    assert len(feedback) > 5000
+    assert len(feedback) > 3 * PER_REVOLUTION       # the whole run's feedback, not a few samples
     assert {m.sensor for m in feedback} == {AxisFeedback.SENSOR_POTENTIOMETER}
     codes = (np.array([m.position for m in feedback]) - pot.span_m[0]) / pot.step_m
     assert np.max(np.abs(codes - np.round(codes))) < 1e-6

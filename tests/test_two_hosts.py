@@ -363,7 +363,7 @@ def test_centring_across_two_hosts(hosts, tmp_path):
     rx_a0, tx_a0 = hosts.packets("a")
     job_out = tmp_path / "job.stdout"
     with open(job_out, "w") as out:
-        job = hosts.run("b", [str(MICROPOS), "run", "centring", "--external-nodes", "plant", "--rpm", "30",
+        job = hosts.run("b", [str(MICROPOS), "run", "centring", "--external-nodes", "plant", "--rpm", "60",
                               "--eccentricity-um", "300,-200", "--seed", "2", "--json", "--out",
                               str(tmp_path / "run")], env, stdout=out, stderr=subprocess.PIPE, text=True)
     progress = _Lines(job.stderr, tmp_path / "job.stderr")
@@ -372,7 +372,7 @@ def test_centring_across_two_hosts(hosts, tmp_path):
     hint = progress.wait_for("start it there with: ", 60.0)
     assert hint, f"the job printed no command for the external plant:\n{_tail(tmp_path / 'job.stderr')}"
     cmd = shlex.split(hint.split("start it there with: ", 1)[1])
-    assert cmd[:3] == ["micropos", "node", "plant"] and "spindle_rpm:=30.0" in cmd, cmd
+    assert cmd[:3] == ["micropos", "node", "plant"] and "spindle_rpm:=60.0" in cmd, cmd
     plant_log = tmp_path / "plant.log"
     with open(plant_log, "wb") as log:
         plant = hosts.run("a", [str(MICROPOS), *cmd[1:]], env, stdout=log, stderr=subprocess.STDOUT)
