@@ -143,7 +143,8 @@ def test_watchdog_set_at_run_time_counts_steps_so_a_sparse_clock_fakes_no_stale_
     from micropos_common import qos, topics
     from micropos_msgs.msg import AxisFeedback, AxisReference
 
-    plant = launch_node("micropos_plant", "plant_node", "-p", "clock_period_steps:=10")
+    # the plant is told its controller, as the graph tells it: its own view of the graph may not show it in time
+    plant = launch_node("micropos_plant", "plant_node", "-p", "clock_period_steps:=10", "-p", "controllers:=deadbeat")
     ctl = launch_node("micropos_control", "deadbeat_node", "-p", "axis:=x", "-p", "use_sim_time:=true",
                       "-p", "watchdog_periods:=50")
     driver = LockStepDriver(ros, voltage=lambda i, k: 0.0, skip=lambda i, k: i == 0)   # y by the driver, x by ctl

@@ -33,7 +33,7 @@ class LockStepDriver:
         self.cmd_pubs = [self.node.create_publisher(AxisCommand, topics.command_topic(a), qos.STREAM_QOS)
                          for a in topics.AXES]
         self.AxisCommand = AxisCommand
-        feedback_subs = [self.node.create_subscription(AxisFeedback, topics.feedback_topic(a),
+        self.feedback_subs = feedback_subs = [self.node.create_subscription(AxisFeedback, topics.feedback_topic(a),
                                                        lambda m, i=i: self.on_feedback(i, m), qos.STREAM_QOS)
                          for i, a in enumerate(topics.AXES)]
         from micropos_common.progress import ProgressReporter
@@ -68,6 +68,11 @@ class LockStepDriver:
         # the truth of step 0 goes out with the start: this reader must have matched the plant's writer (seen: a
         # freshly started plant's step 0 lost under load, the table then one row short)
         assert self.ros.spin_until(lambda: self.truth_sub.get_publisher_count() > 0, 20.0), "no truth publisher"
+        # and its own feedback readers must have matched the plant's writer on this side (the READY condition): a
+        # reader matched late loses step 0 for good
+        node = self.node
+        assert self.ros.spin_until(lambda: all(0 < s.get_publisher_count() >= node.count_publishers(s.topic_name)
+                                               for s in self.feedback_subs), 20.0), "feedback readers not matched"
         before = len(self.truth)
         # and the plant's writer must have matched it (matching happens on each side apart: seen, the unpaced run
         # of test_the_pace_window_... one row short, step 0 sent before the plant had matched this reader)
