@@ -70,9 +70,10 @@ class LockStepDriver:
         assert self.ros.spin_until(lambda: self.truth_sub.get_publisher_count() > 0, 20.0), "no truth publisher"
         # and its own feedback readers must have matched the plant's writer on this side (the READY condition): a
         # reader matched late loses step 0 for good
-        node = self.node
-        assert self.ros.spin_until(lambda: all(0 < s.get_publisher_count() >= node.count_publishers(s.topic_name)
-                                               for s in self.feedback_subs), 20.0), "feedback readers not matched"
+        from micropos_common.progress import matched_on_this_side
+
+        assert self.ros.spin_until(lambda: matched_on_this_side(self.node, self.feedback_subs), 20.0), \
+            "feedback readers not matched"
         before = len(self.truth)
         # and the plant's writer must have matched it (matching happens on each side apart: seen, the unpaced run
         # of test_the_pace_window_... one row short, step 0 sent before the plant had matched this reader)

@@ -35,6 +35,15 @@ READY_PERIOD_S = 0.05
 """How often a consumer that has taken nothing yet repeats READY (wall time, s)."""
 
 
+def matched_on_this_side(node: Node, subscriptions=(), publishers=()) -> bool:
+    """True once every one of ``subscriptions`` has matched, on ``node``'s side, every publisher the graph shows on
+    its topic (at least one), and every one of ``publishers`` every subscription shown (at least one): the READY
+    condition. Every, not any: a test's own feedback writer matched first made a controller READY before the
+    plant's writer had matched."""
+    return (all(0 < sub.get_publisher_count() >= node.count_publishers(sub.topic_name) for sub in subscriptions)
+            and all(0 < pub.get_subscription_count() >= node.count_subscribers(pub.topic_name) for pub in publishers))
+
+
 class ProgressReporter:
     def __init__(self, node: Node, period_steps: int = 10, consumer: str | None = None):
         if isinstance(period_steps, bool) or not isinstance(period_steps, int) or period_steps < 1:
@@ -50,10 +59,8 @@ class ProgressReporter:
         self._flowing = False
 
     def announce_when_matched(self, subscriptions, publishers=()) -> None:
-        """Report READY (repeated, wall clock) once every one of ``subscriptions`` has matched, on this node's side,
-        every publisher the graph shows on its topic (at least one), and every one of ``publishers`` every
-        subscription (at least one), until the first :meth:`taken` or :meth:`inputs_flowing`. Every, not any: a
-        test's own feedback writer matched first made a controller READY before the plant's writer had matched."""
+        """Report READY (repeated, wall clock) once :func:`matched_on_this_side` holds for ``subscriptions`` and
+        ``publishers``, until the first :meth:`taken` or :meth:`inputs_flowing`."""
         self._inputs = tuple(subscriptions)
         self._outputs = tuple(publishers)
         if self._ready_timer is None:
@@ -70,10 +77,7 @@ class ProgressReporter:
             self._node.destroy_timer(self._ready_timer)
             self._ready_timer = None
             return
-        node = self._node
-        if (all(0 < sub.get_publisher_count() >= node.count_publishers(sub.topic_name) for sub in self._inputs)
-                and all(0 < pub.get_subscription_count() >= node.count_subscribers(pub.topic_name)
-                        for pub in self._outputs)):
+        if matched_on_this_side(self._node, self._inputs, self._outputs):
             msg = Progress(consumer=self.consumer, step=Progress.READY)
             msg.header.stamp = self._node.get_clock().now().to_msg()
             self._pub.publish(msg)

@@ -79,6 +79,11 @@ centring's inputs not READY after 2 s in one CI-like run, which then lost its fi
 POSE_PARAMS = ("part_offset_x_m", "part_offset_y_m", "part_orientation_rad")
 
 
+def _node_names(text: str) -> tuple[str, ...]:
+    """The node names of a comma-separated parameter (blanks dropped)."""
+    return tuple(n.strip() for n in text.split(",") if n.strip())
+
+
 def _stamp(msg, t_ns: int) -> None:
     msg.sec, msg.nanosec = divmod(t_ns, 1_000_000_000)
 
@@ -110,11 +115,11 @@ class PlantNode(Node):
         consumers = p.string("pace_consumers", "", "lock-step, with pace_window_steps: the consumers (node names, "
                              "comma-separated) waited for from a run's first step, before their first report",
                              read_only=True)
-        self.pace_consumers = tuple(n.strip() for n in consumers.split(",") if n.strip())
+        self.pace_consumers = _node_names(consumers)
         controllers = p.string("controllers", "", "lock-step: the nodes answering the feedback (node names, "
                                "comma-separated): a run's first step waits for each one's READY, whether this "
                                "node's view of the graph shows it yet or not", read_only=True)
-        self.controllers = tuple(n.strip() for n in controllers.split(",") if n.strip())
+        self.controllers = _node_names(controllers)
         self.readers_wait_s = p.float("readers_wait_s", READERS_WAIT_S, 0.0, 600.0,
                                       "wall time a run's first step waits at most for its readers to match and "
                                       "its controllers to say READY (then it starts, with a warning)")
