@@ -10,7 +10,7 @@ the same executor and QoS measured just before the run (the lock-step ceiling of
 bench/pingpong.py) and their ratio, the largest estimator lag the centring saw and its pauses.
 
     scripts/with-env.sh python bench/centring.py [--runs 8] [--seed 100] [--rpm 30] [--sensor lvdt|potentiometer]
-                                                 [--no-record] [--json]
+                                                 [--no-record] [--batch-steps N] [--json]
 
 Goals: true final eccentricity <= 0.1 um in <= 3 cycles from any start; measured and true agree to 20 nm
 (issue 6); no pause and an estimator lag <= 100 steps in every run (issue 12).
@@ -55,6 +55,8 @@ def main(argv=None) -> int:
     ap.add_argument("--no-record", action="store_true", help="run the graph without the recorder")
     ap.add_argument("--live-streams", action="store_true",
                     help="the job collects the 1 kHz streams live (as without a recorder) instead of from the bag")
+    ap.add_argument("--batch-steps", type=int, default=None, metavar="N",
+                    help="the plant's batch_steps (default: the plant's, 10; 1: a message a step, as before batching)")
     ap.add_argument("--json", action="store_true")
     args = ap.parse_args(argv)
 
@@ -82,8 +84,9 @@ def main(argv=None) -> int:
         with tempfile.TemporaryDirectory() as tmp:
             folder = Path(tmp)
             path, form = machine_file(folder, rng)
+            extra = {} if args.batch_steps is None else {"plant": {"batch_steps": args.batch_steps}}
             req = CentringRequest(eccentricity_m=start, seed=seed, rpm=args.rpm, sensor=args.sensor,
-                                  max_cycles=args.max_cycles, machine=MachineChoice(plant_file=str(path)))
+                                  max_cycles=args.max_cycles, machine=MachineChoice(plant_file=str(path)), extra=extra)
             ceiling = pingpong()
             t0 = time.monotonic()
             try:
@@ -113,6 +116,7 @@ def main(argv=None) -> int:
     cycles = np.array([r["cycles"] for r in rows])
     diffs = np.array([r["difference_m"] for r in rows])
     summary = {"runs": len(rows), "sensor": args.sensor, "rpm": args.rpm, "recorded": not args.no_record,
+               "batch_steps": args.batch_steps,
                "streams": "live" if args.live_streams or args.no_record else "bag",
                "centred": int(sum(r["centred"] for r in rows)),
                "worst_true_final_eccentricity_m": float(np.nanmax(true)) if rows else math.nan,

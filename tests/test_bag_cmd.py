@@ -40,12 +40,17 @@ TYPES = {
     "/centring/status": "micropos_msgs/msg/CentringStatus", "/plant/truth": "micropos_msgs/msg/PlantTruth",
     "/clock": "rosgraph_msgs/msg/Clock",
 }
+#: the streams the graph records in batches (micropos_common.batches): topic -> (batch type, items field)
+BATCHED = {"/pickup/raw": ("micropos_msgs/msg/PickupSampleBatch", "samples"),
+           "/pickup/estimate": ("micropos_msgs/msg/PickupEstimateBatch", "estimates"),
+           "/plant/truth": ("micropos_msgs/msg/PlantTruthBatch", "states")}
+BATCH_STEPS = 10
 BASE_DEFAULTS = {"string": "", "bool": False, "float32": 0.0, "float64": 0.0}
 
 
 def make_store():
     store = get_typestore(Stores.EMPTY)
-    for type_name in set(TYPES.values()):
+    for type_name in {*TYPES.values(), *(b for b, _ in BATCHED.values())}:
         store.register(get_types_from_msg(message_definition(type_name, OUR_MSGS), type_name))
     return store
 
@@ -80,16 +85,26 @@ def run_bag(tmp_path_factory):
     bag_dir = tmp_path_factory.mktemp("cmd") / "run"
     sent: dict[str, list] = {t: [] for t in TYPES}
 
+    pending: dict[str, list] = {t: [] for t in BATCHED}
+
     def put(writer, topic, k, **values):
         log = T0 + k * STEP + 3000
         msg = build(store, TYPES[topic], **values) if "header" in values or topic == "/clock" else build(
             store, TYPES[topic], header=stamp(store, k), **values)
-        writer.write(topic, bytes(store.serialize_cdr(msg, TYPES[topic])), log, log - 1000, k * STEP)
         sent[topic].append((log, values))
+        type_name = TYPES[topic]
+        if topic in BATCHED:      # as the plant sends it: BATCH_STEPS steps to a message
+            pending[topic].append(msg)
+            if (k + 1) % BATCH_STEPS:
+                return
+            type_name, field = BATCHED[topic]
+            msg = build(store, type_name, header=msg.header, step=k, **{field: pending[topic]})
+            pending[topic] = []
+        writer.write(topic, bytes(store.serialize_cdr(msg, type_name)), log, log - 1000, k * STEP)
 
     with BagWriter(bag_dir, share_dirs=OUR_MSGS, fsync=False, chunk_size=16384) as writer:
         for topic, type_name in TYPES.items():
-            writer.add_topic(topic, type_name, [], "")
+            writer.add_topic(topic, BATCHED.get(topic, (type_name,))[0], [], "")
         for axis in "xy":
             put(writer, f"/table/{axis}/reference", 0, position=0.0)
         rev_steps = 500
@@ -155,7 +170,23 @@ def test_info_for_humans_lists_every_topic(run_bag, capsys):
     assert status == 0
     for topic, items in sent.items():
         line = next(line for line in out.splitlines() if line.strip().startswith(topic + " "))
-        assert TYPES[topic] in line and f" {len(items)} msgs" in line
+        # a batched topic: its batch type, a message per BATCH_STEPS steps (the bag's messages, not the steps)
+        type_name, count = (BATCHED[topic][0], len(items) // BATCH_STEPS) if topic in BATCHED else (TYPES[topic],
+                                                                                                       len(items))
+        assert f" {type_name} " in line and f" {count} msgs" in line
+
+
+def test_export_of_a_batched_topic_gives_a_row_per_step_in_order_with_its_batch_times(run_bag, capsys):
+    bag_dir, sent = run_bag
+    status, out, _ = cli(["bag", "export", str(bag_dir), "--topic", "/pickup/raw"], capsys)
+    assert status == 0
+    rows = list(csv.DictReader(io.StringIO(out)))
+    expected = sent["/pickup/raw"]
+    assert len(rows) == len(expected) == N
+    for row, (_, values) in zip(rows, expected, strict=True):
+        assert int(row["step"]) == values["step"] and float(row["deflection"]) == values["deflection"]
+        batch_end = values["step"] // BATCH_STEPS * BATCH_STEPS + BATCH_STEPS - 1   # the step its batch went with
+        assert int(row["log_time_ns"]) == T0 + batch_end * STEP + 3000
 
 
 def test_export_gives_back_the_values_put_in(run_bag, capsys, tmp_path):

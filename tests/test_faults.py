@@ -47,8 +47,15 @@ class Watch:
         from rosgraph_msgs.msg import Clock as ClockMsg
 
         from micropos_common import qos, topics
+        from micropos_common.batches import per_item
         from micropos_common.progress import ProgressReporter
-        from micropos_msgs.msg import CentringStatus, ControllerState, PickupEstimate, PickupSample, PlantTruth
+        from micropos_msgs.msg import (
+            CentringStatus,
+            ControllerState,
+            PickupEstimateBatch,
+            PickupSampleBatch,
+            PlantTruthBatch,
+        )
 
         self.node = node
         self._reporter = ProgressReporter(node, consumer="fault_test_watch")
@@ -62,13 +69,14 @@ class Watch:
         self.raw: dict[int, object] = {}
         self.estimates: list = []
         subscribe = {
-            "truth": (PlantTruth, topics.PLANT_TRUTH, self._taken("truth", self._on_truth), qos.STREAM_QOS),
+            "truth": (PlantTruthBatch, topics.PLANT_TRUTH, per_item(self._taken("truth", self._on_truth)),
+                      qos.STREAM_QOS),
             "diag": (DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, qos.DIAGNOSTICS_QOS),
             "status": (CentringStatus, topics.CENTRING_STATUS, self.status.append, qos.STATUS_QOS),
-            "raw": (PickupSample, topics.PICKUP_RAW, self._taken("raw", lambda m: self.raw.__setitem__(m.step, m)),
-                    qos.STREAM_QOS),
-            "estimates": (PickupEstimate, topics.PICKUP_ESTIMATE, self._taken("estimates", self.estimates.append),
-                          qos.STREAM_QOS),
+            "raw": (PickupSampleBatch, topics.PICKUP_RAW,
+                    per_item(self._taken("raw", lambda m: self.raw.__setitem__(m.step, m))), qos.STREAM_QOS),
+            "estimates": (PickupEstimateBatch, topics.PICKUP_ESTIMATE,
+                          per_item(self._taken("estimates", self.estimates.append)), qos.STREAM_QOS),
         }
         for name in streams:
             if name == "states":

@@ -123,8 +123,9 @@ def hostile(lo: float, hi: float):
 
 
 STEP_KINDS = ("past", "zero", "now", "next", "future", "huge")
-#: how far the estimator may be behind the plant's step: the pace window (50) and the centring's reporting period
-ESTIMATOR_LAG_STEPS = 60
+#: how far the estimator may be behind the plant's step: the pace window (50), the centring's reporting period (10)
+#: and a batch of samples (the plant's batch_steps, 10)
+ESTIMATOR_LAG_STEPS = 70
 steps = st.tuples(st.sampled_from(STEP_KINDS), st.integers(0, 5))
 stamps = st.tuples(st.integers(-(2**31), 2**31 - 1), st.integers(0, 2**32 - 1))
 texts = st.one_of(st.just(""), st.text(max_size=12), st.sampled_from(["x", "y", "spindle", "deadbeat"]))
@@ -182,7 +183,9 @@ class Fuzzer:
             AxisReference,
             ControllerState,
             PickupEstimate,
+            PickupEstimateBatch,
             PickupSample,
+            PickupSampleBatch,
         )
 
         self.g, self.w, node = g, g.watch, g.node
@@ -196,8 +199,10 @@ class Fuzzer:
             self.pubs["feedback", a] = node.create_publisher(AxisFeedback, topics.feedback_topic(a), qos.STREAM_QOS)
             self.pubs["state", a] = node.create_publisher(ControllerState, topics.controller_state_topic(a),
                                                           qos.STREAM_QOS)
-        self.pubs["raw"] = node.create_publisher(PickupSample, topics.PICKUP_RAW, qos.STREAM_QOS)
-        self.pubs["estimate"] = node.create_publisher(PickupEstimate, topics.PICKUP_ESTIMATE, qos.STREAM_QOS)
+        self.batch = {"raw": lambda m: PickupSampleBatch(step=m.step, samples=[m]),      # a batch of one
+                      "estimate": lambda m: PickupEstimateBatch(step=m.step, estimates=[m])}
+        self.pubs["raw"] = node.create_publisher(PickupSampleBatch, topics.PICKUP_RAW, qos.STREAM_QOS)
+        self.pubs["estimate"] = node.create_publisher(PickupEstimateBatch, topics.PICKUP_ESTIMATE, qos.STREAM_QOS)
         self.set_clients = {n: node.create_client(SetParameters, f"/{n}/set_parameters") for n in NODES}
         self.get_clients = {n: node.create_client(GetParameters, f"/{n}/get_parameters") for n in NODES}
         from rclpy.action import ActionClient
@@ -366,8 +371,8 @@ class Fuzzer:
             msg = self.msg["raw"](step=self.step_of(step), deflection=deflection, over_range=over,
                                   spindle_angle=angle, revolution=revolution)
             self.injected_raw_steps.add(msg.step)
-            self.pubs["raw"].publish(msg)
-            self.sent = (self.pubs["raw"], msg)
+            self.sent = (self.pubs["raw"], self.batch["raw"](msg))
+            self.pubs["raw"].publish(self.sent[1])
             bad = (over or not math.isfinite(deflection) or abs(deflection) > PICKUP_RANGE_M * (1 + 1e-6)
                    or step[0] in ("future", "huge") or self.stale(step, msg.step, ESTIMATOR_LAG_STEPS))
             return [("pickup_estimator: sample skipped", "pickup_estimator: sample rejected")] if bad else []
@@ -376,8 +381,8 @@ class Fuzzer:
             msg = self.msg["estimate"](step=self.step_of(step), deflection=deflection, valid=valid, over_range=over,
                                        spindle_angle=angle)
             self.injected_estimates.add(_fingerprint_estimate(msg))
-            self.pubs["estimate"].publish(msg)
-            self.sent = (self.pubs["estimate"], msg)
+            self.sent = (self.pubs["estimate"], self.batch["estimate"](msg))
+            self.pubs["estimate"].publish(self.sent[1])
             bad = (not math.isfinite(angle) or (valid and not math.isfinite(deflection))
                    or step[0] in ("future", "huge") or (step[0] in ("past", "zero") and not restarted))
             return [("centring: estimate rejected",)] if bad else []

@@ -102,8 +102,8 @@ def test_the_centring_run_starts_once_its_consumers_hear_the_plant_and_none_lose
         if topic == "/diagnostics":
             faults += [st.name for st in msg.status if "progress missing" in st.name
                        or "readers not matched" in st.name]
-        else:
-            steps[topic].append(int(msg.step))
+        else:   # a batch (micropos_common.batches): its items one by one
+            steps[topic] += [int(m.step) for m in (msg.samples if topic == "/pickup/raw" else msg.estimates)]
     raw, est = steps["/pickup/raw"], steps["/pickup/estimate"]
     # every sample once, from step 0 (in log-time order a repaired sample may come after the next one)
     for name, got in (("raw", raw), ("estimates", est)):
@@ -190,6 +190,27 @@ def test_replay_of_the_recorded_centring_agrees_on_every_revolution_and_shows_a_
     other = run_centring_replay(bag, tmp_path / "other", {"pickup_estimator": {"preset": "paper"}})
     assert abs(other["first_cycle_difference_m"]) > 1e-9        # another estimator decides otherwise, and says so
     assert other["node_settings"]["pickup_estimator"]["preset"] == "paper"
+
+
+def test_replay_refuses_a_bag_recorded_before_the_samples_travelled_in_batches(tmp_path):
+    """/pickup/raw of the per-step type: the estimator could not hear it; said, exit-2 material, no graph started."""
+    from mcap.writer import Writer
+
+    from micropos_bag.schema import message_definition
+    from micropos_bringup.jobs.replay import ReplayError, run_centring_replay
+
+    (tmp_path / "old").mkdir()
+    with open(tmp_path / "old" / "old.mcap", "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2", library="micropos before batches")
+        for topic, type_name in (("/pickup/raw", "micropos_msgs/msg/PickupSample"),
+                                 ("/centring/status", "micropos_msgs/msg/CentringStatus")):
+            sid = w.register_schema(type_name, "ros2msg", message_definition(type_name).encode())
+            w.add_message(w.register_channel(topic, "cdr", sid), log_time=1, publish_time=1, data=b"\x00\x01\x00\x00")
+        w.finish()
+    with pytest.raises(ReplayError, match="recorded before the samples travelled in batches"):
+        run_centring_replay(tmp_path / "old", tmp_path / "run")
+    assert not (tmp_path / "run").exists() or not any((tmp_path / "run").iterdir())
 
 
 def test_replay_refuses_a_bag_of_another_tool(tmp_path):

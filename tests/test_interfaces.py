@@ -6,6 +6,7 @@ the bytes that crossed DDS in each direction, not a local re-serialisation.
 
 from __future__ import annotations
 
+import importlib
 import random
 import signal
 import subprocess
@@ -43,6 +44,10 @@ def _fill(msg, rng: random.Random):
             setattr(msg, field, bytes([rng.randint(0, 255)]))
         elif hasattr(value, "get_fields_and_field_types"):
             _fill(value, rng)
+        elif base.startswith("sequence<") and "/" in base:   # a batch: a few random items of the item type
+            package, name = base[len("sequence<"):].rstrip(">").split("/")
+            cls = getattr(importlib.import_module(f"{package}.msg"), name)
+            setattr(msg, field, [_fill(cls(), rng) for _ in range(rng.randint(0, 3))])
         else:
             raise AssertionError(f"test does not know how to fill {field}: {ftype}")
     return msg
@@ -86,7 +91,8 @@ def test_every_type_round_trips_as_objects_and_as_cdr(ros, echo_process):
     types = [n for n in dir(mm) if not n.startswith("_") and isinstance(getattr(mm, n), type)]
     # Every topic of DESIGN.md's table that has a micropos type has it here.
     assert {"AxisCommand", "AxisFeedback", "AxisReference", "ControllerState", "PickupSample",
-            "PickupEstimate", "CentringStatus", "PlantTruth"} <= set(types)
+            "PickupEstimate", "CentringStatus", "PlantTruth", "PickupSampleBatch", "PickupEstimateBatch",
+            "PlantTruthBatch"} <= set(types)
     rng = random.Random(7)
     node = ros.node("round_trip")
     qos = QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)

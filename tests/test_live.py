@@ -61,16 +61,22 @@ def test_layout_file_is_the_generated_one_and_every_path_names_a_field_of_its_to
     text = (TOP / "docs" / "foxglove_layout.json").read_text()
     assert text == layout_json(), "docs/foxglove_layout.json is stale: micropos live --layout > it"
     layout = json.loads(text)
-    found = set(re.findall(r'"(/[a-z_/]+\.[a-z_]+)"', text))
+    found = set(re.findall(r'"(/[a-z_/]+\.[a-z_]+(?:\[:\]\.[a-z_]+)?)"', text))
     wanted = {p for paths in SERIES.values() for p in paths} | set(X_PATHS.values())
     assert wanted <= found and layout["content"]["type"] == "split"
     types = {"feedback": "AxisFeedback", "reference": "AxisReference", "command": "AxisCommand",
-             "controller_state": "ControllerState", "raw": "PickupSample", "estimate": "PickupEstimate"}
+             "controller_state": "ControllerState", "raw": "PickupSampleBatch", "estimate": "PickupEstimateBatch"}
+    items = {"PickupSampleBatch": ("samples", "PickupSample"), "PickupEstimateBatch": ("estimates", "PickupEstimate")}
     share = {"micropos_msgs": TOP / "src" / "micropos_msgs"}
     for path in found:
-        topic, field = path.split(".")
-        type_name = f"micropos_msgs/msg/{types[topic.rsplit('/', 1)[1]]}"
-        assert field in _field_names(message_definition(type_name, share)), path
+        topic, field = path.split(".", 1)
+        type_name = types[topic.rsplit("/", 1)[1]]
+        if "[:]." in field:      # a batch: every item's field
+            array, field = field.split("[:].")
+            assert (array, field) and items[type_name][0] == array, path
+            assert array in _field_names(message_definition(f"micropos_msgs/msg/{type_name}", share)), path
+            type_name = items[type_name][1]
+        assert field in _field_names(message_definition(f"micropos_msgs/msg/{type_name}", share)), path
 
 
 def _free_port() -> int:
@@ -114,11 +120,22 @@ def test_a_client_watches_the_table_move_decoding_with_the_advertised_schemas(tm
         # the job takes every step in twice (rclpy, the client): it paces the plant by the slower of the two, so
         # that neither falls a queue behind on a busy machine
         reporter = ProgressReporter(job.node)
+        store = get_typestore(Stores.EMPTY)
+
+        def decoded(m):
+            if m.channel.schema_name not in store.fielddefs:
+                store.register(get_types_from_msg(m.channel.schema, m.channel.schema_name))
+            return store.deserialize_cdr(m.payload, m.channel.schema_name)
+
+        def client_truth_step() -> int:
+            """The newest step of the truth batches the client got (-1: none yet)."""
+            truth = [m for m in list(got) if m.channel.topic == topics.PLANT_TRUTH]
+            return int(decoded(truth[-1]).step) if truth else -1
 
         def report() -> None:
-            client_steps = sum(m.channel.topic == topics.PLANT_TRUTH for m in list(got))
-            if ros_feedback and client_steps:
-                reporter.taken(min(max(ros_feedback), client_steps - 1))
+            client_step = client_truth_step()
+            if ros_feedback and client_step >= 0:
+                reporter.taken(min(max(ros_feedback), client_step))
 
         job.node.create_timer(0.005, report)
         done = threading.Event()
@@ -128,22 +145,19 @@ def test_a_client_watches_the_table_move_decoding_with_the_advertised_schemas(tm
         ref.publish(AxisReference(position=0.001))
         job.wait_subscribed([ref])
         job.start_plant(steps, truth_readers=0)
-        assert job.spin_until(lambda: len(ros_feedback) >= steps
-                              and sum(m.channel.topic == topics.PLANT_TRUTH for m in list(got)) >= steps, 120.0)
+        # the run's last truth (step `steps`, after its last step) closes the last batch
+        assert job.spin_until(lambda: len(ros_feedback) >= steps and client_truth_step() >= steps, 120.0)
         done.set()
         reader.join()
         client.close()
-    store = get_typestore(Stores.EMPTY)
     by_topic: dict[str, list] = {t: [] for t in watched}
     for m in list(got):
-        ch = m.channel
-        if ch.schema_name not in store.fielddefs:
-            store.register(get_types_from_msg(ch.schema, ch.schema_name))
-        by_topic[ch.topic].append(store.deserialize_cdr(m.payload, ch.schema_name))
+        by_topic[m.channel.topic].append(decoded(m))
     feedback = by_topic[topics.feedback_topic("x")]
     assert [f.step for f in feedback] == list(range(len(feedback))) and len(feedback) >= steps
     assert all(f.position == ros_feedback[f.step] for f in feedback)
-    truth = by_topic[topics.PLANT_TRUTH]
+    truth = [state for batch in by_topic[topics.PLANT_TRUTH] for state in batch.states]   # batches of the steps
+    assert [t.step for t in truth] == list(range(steps + 1))
     assert truth[0].x_position == pytest.approx(0.005, abs=1e-9)
     assert abs(truth[-1].x_position - 0.001) < 1e-6            # it moved 4 mm and settled on the set-point
     commands = by_topic[topics.command_topic("x")]

@@ -57,3 +57,14 @@ def test_node_exits_zero_on_sigterm(ros, launch_node):
     probe = ros.node("probe")
     assert ros.spin_until(lambda: "deadbeat" in {n for n, _ in probe.get_node_names_and_namespaces()}, 20.0)
     assert proc.stop(signal.SIGTERM) == 0, proc.output()
+
+
+@pytest.mark.parametrize("args", [("batch_steps:=26",), ("pace_window_steps:=15", "batch_steps:=10")],
+                         ids=["beyond-range", "wider-than-half-the-pace-window"])
+def test_plant_refuses_a_batch_its_pace_window_cannot_hold(launch_node, args):
+    """A consumer reports the newest step of its last whole batch: a pace window under two batches could hold
+    the plant for a report that cannot come."""
+    proc = launch_node("micropos_plant", "plant_node", *[a for arg in args for a in ("-p", arg)])
+    status = proc.proc.wait(timeout=20)
+    out = proc.output()
+    assert status == 2 and "refused to start" in out and "batch_steps" in out, out

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 
 import numpy as np
@@ -30,31 +31,40 @@ def test_estimates_equal_the_core_and_bad_samples_are_skipped(ros, launch_node):
     from diagnostic_msgs.msg import DiagnosticArray
 
     from micropos_common import qos, topics
-    from micropos_msgs.msg import PickupEstimate, PickupSample
+    from micropos_msgs.msg import PickupEstimateBatch, PickupSample, PickupSampleBatch
     from micropos_pickup.estimator import PickupEstimator
     from micropos_plant.params import load_model
     from micropos_plant.pickup import PickupArm
 
     proc = launch_node("micropos_pickup", "pickup_estimator_node")
     node = ros.node("feeder")
-    pub = node.create_publisher(PickupSample, topics.PICKUP_RAW, qos.STREAM_QOS)
-    got: list = []
+    pub = node.create_publisher(PickupSampleBatch, topics.PICKUP_RAW, qos.STREAM_QOS)
+    batches: list = []
     diags: list = []
-    node.create_subscription(PickupEstimate, topics.PICKUP_ESTIMATE, got.append, qos.STREAM_QOS)
+    node.create_subscription(PickupEstimateBatch, topics.PICKUP_ESTIMATE, batches.append, qos.STREAM_QOS)
     node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, diags.append, qos.DIAGNOSTICS_QOS)
     assert ros.spin_until(lambda: pub.get_subscription_count() > 0 and node.count_publishers(topics.PICKUP_ESTIMATE),
                           20.0), proc.output()
     ros.spin_for(0.3)
     samples = _samples()
-    for k, theta, d, over in samples:
-        msg = PickupSample(step=k, spindle_angle=theta, deflection=d, over_range=over)
-        pub.publish(msg)
+    sizes, sent = itertools.cycle((1, 3, 10, 7, 25)), 0   # batches of every size, cut anywhere
+    while sent < len(samples):
+        chunk = samples[sent:sent + next(sizes)]
+        sent += len(chunk)
+        msgs = [PickupSample(step=k, spindle_angle=theta, deflection=d, over_range=over) for k, theta, d, over in chunk]
+        pub.publish(PickupSampleBatch(step=msgs[-1].step, samples=msgs))
         ros.executor.spin_once(timeout_sec=0)
     n_unique = len({s[0] for s in samples})
-    assert ros.spin_until(lambda: len(got) >= n_unique, 20.0), (len(got), proc.output())
+
+    def got():
+        return [m for b in batches for m in b.estimates]
+
+    assert ros.spin_until(lambda: len(got()) >= n_unique, 20.0), (len(got()), proc.output())
     ros.spin_for(0.2)
+    got = got()
     assert len(got) == n_unique  # the duplicate produced nothing
-    assert [m.step for m in got] == list(range(n_unique))
+    assert [m.step for m in got] == list(range(n_unique))   # none lost, none reordered
+    assert all(b.estimates and b.step == b.estimates[-1].step for b in batches)
 
     params = load_model()   # what the node designs from
     core = PickupEstimator(PickupArm(params.pickup, params.sample_period_s), "realistic", params)

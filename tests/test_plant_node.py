@@ -23,11 +23,14 @@ def _truth_table(truth) -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
-def _run_plant(ros, launch_node, seed: int, load: bool = False) -> np.ndarray:
-    plant = launch_node("micropos_plant", "plant_node", "-p", f"seed:={seed}")
+def _run_plant(ros, launch_node, seed: int, load: bool = False, steps: int = STEPS, extra=(),
+               before=None) -> np.ndarray:
+    plant = launch_node("micropos_plant", "plant_node", "-p", f"seed:={seed}", *extra)
     driver = LockStepDriver(ros)
+    if before is not None:
+        before(driver)
     with cpu_hogs(2 if load else 0):
-        truth = driver.run(STEPS)
+        truth = driver.run(steps)
     assert plant.stop() == 0, plant.output()
     for node in list(ros.nodes):
         ros.executor.remove_node(node)
@@ -45,6 +48,33 @@ def test_lock_step_truth_is_bit_identical_for_the_same_seed_idle_and_loaded(ros,
     # the command sequence moved the table out and back and it came to rest (stuck) again
     assert a[:, 7].max() - a[0, 7] > 50e-6
     assert a[-1, 9] == 1.0
+
+
+def test_samples_and_truth_go_out_in_batches_cut_by_step_every_step_once_in_order_and_change_no_result(
+        ros, launch_node):
+    """batch_steps 7 and truth every 3rd step: the raw batches hold every step once, in order, cut after each step
+    k with (k + 1) % 7 == 0 and after the run's last; the truth batches hold every 3rd step and the last; the
+    states are those of a run with a message a step (batch_steps 1), bit for bit."""
+    from micropos_common import qos, topics
+    from micropos_msgs.msg import PickupSampleBatch
+
+    steps = 100
+    reference = _run_plant(ros, launch_node, seed=5, steps=steps, extra=("-p", "batch_steps:=1"))
+    raw: list = []
+
+    def subscribe(driver) -> None:
+        sub = driver.node.create_subscription(PickupSampleBatch, topics.PICKUP_RAW, raw.append, qos.STREAM_QOS)
+        assert ros.spin_until(lambda: sub.get_publisher_count() > 0, 20.0)   # matched on this side: no batch lost
+
+    batched = _run_plant(ros, launch_node, seed=5, steps=steps, before=subscribe,
+                         extra=("-p", "batch_steps:=7", "-p", "truth_period_steps:=3"))
+    assert ros.spin_until(lambda: raw and raw[-1].step == steps - 1, 10.0)
+    assert [m.step for b in raw for m in b.samples] == list(range(steps))
+    ends = [b.step for b in raw]
+    assert ends == [k for k in range(steps) if (k + 1) % 7 == 0] + [steps - 1]
+    assert all(b.step == b.samples[-1].step and b.header == b.samples[-1].header for b in raw)
+    assert list(batched[:, 0]) == [*range(0, steps, 3), steps]
+    assert np.array_equal(batched, reference[batched[:, 0].astype(int)])
 
 
 def test_bad_commands_are_dropped_or_zeroed_and_reported(ros, launch_node):

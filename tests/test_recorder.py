@@ -43,11 +43,11 @@ def _lock_step_topics():
     from rosgraph_msgs.msg import Clock
 
     from micropos_common import qos, topics
-    from micropos_msgs.msg import AxisCommand, AxisFeedback, PickupSample, PlantTruth
+    from micropos_msgs.msg import AxisCommand, AxisFeedback, PickupSampleBatch, PlantTruthBatch
 
     out = {topics.CLOCK: ("rosgraph_msgs/msg/Clock", Clock, qos.CLOCK_QOS),
-           topics.PICKUP_RAW: ("micropos_msgs/msg/PickupSample", PickupSample, qos.STREAM_QOS),
-           topics.PLANT_TRUTH: ("micropos_msgs/msg/PlantTruth", PlantTruth, qos.STREAM_QOS)}
+           topics.PICKUP_RAW: ("micropos_msgs/msg/PickupSampleBatch", PickupSampleBatch, qos.STREAM_QOS),
+           topics.PLANT_TRUTH: ("micropos_msgs/msg/PlantTruthBatch", PlantTruthBatch, qos.STREAM_QOS)}
     for axis in topics.AXES:
         out[topics.feedback_topic(axis)] = ("micropos_msgs/msg/AxisFeedback", AxisFeedback, qos.STREAM_QOS)
         out[topics.command_topic(axis)] = ("micropos_msgs/msg/AxisCommand", AxisCommand, qos.STREAM_QOS)
@@ -62,6 +62,15 @@ class Witness:
         self.got: dict[str, list[bytes]] = {name: [] for name in topics}
         for name, (_, cls, qos) in topics.items():
             self.node.create_subscription(cls, name, self.got[name].append, qos, raw=True)
+
+
+def _steps_of(raws: list[bytes], type_name: str, cls) -> list[int]:
+    """The plant steps of the records in ``raws``: a batch's items one by one (micropos_common.batches)."""
+    from rclpy.serialization import deserialize_message
+
+    from micropos_common.batches import items_of
+
+    return [int(m.step) for raw in raws for m in items_of(type_name, deserialize_message(raw, cls))]
 
 
 def _wait_recorder_subscribed(ros, probe, names, timeout_s: float = 20.0) -> None:
@@ -114,10 +123,12 @@ def _record_lock_step_run(ros, launch_node, bag_dir: Path, extra_args=(), kill_a
         assert ros.spin_until(driver.start_client.service_is_ready, 20.0)
         future = driver.start_client.call_async(StartRun.Request(steps=STEPS))
         assert ros.spin_until(future.done, 10.0) and future.result().accepted
-        assert ros.spin_until(lambda: len(witness.got[topics.PLANT_TRUTH]) >= kill_at, 30.0)
+        assert ros.spin_until(lambda: len(driver.truth) >= kill_at, 30.0)
         recorder.proc.send_signal(signal.SIGKILL)
         assert ros.spin_until(lambda: driver.truth and driver.truth[-1].step >= STEPS, 60.0)
-    assert ros.spin_until(lambda: len(witness.got[topics.PLANT_TRUTH]) == STEPS + 1, 10.0)
+    truth_type, truth_cls, _ = watched[topics.PLANT_TRUTH]
+    assert ros.spin_until(lambda: len(_steps_of(witness.got[topics.PLANT_TRUTH], truth_type, truth_cls)) == STEPS + 1,
+                          10.0)
     ros.spin_for(1.0)  # the recorder is another process: give it the time to take the last messages
     return plant, recorder, witness, watched
 
@@ -145,9 +156,9 @@ def test_lock_step_run_is_recorded_message_for_message(ros, launch_node, tmp_pat
     # every step of every lock-step topic once (the protocol: steps 0..N-1, truth also after the last step)
     steps = {name: [deserialize_message(raw, watched[name][1]) for raw in raws] for name, raws in witness.got.items()
              if name != topics.CLOCK}
-    for name, msgs in steps.items():
+    for name in steps:
         n = STEPS + 1 if name == topics.PLANT_TRUTH else STEPS
-        assert [m.step for m in msgs] == list(range(n)), name
+        assert _steps_of(witness.got[name], *watched[name][:2]) == list(range(n)), name
 
     # rosbags: topics, types, definitions (hash of the stored text = rosidl's), QoS, and the raw bytes in order
     with RosbagsReader(bag_dir) as reader:
@@ -242,7 +253,9 @@ def test_sigkill_mid_run_then_repair_recovers_a_prefix_of_every_topic(ros, launc
         recovered = [m.data for _, _, m in by_topic.get(name, [])]
         assert recovered == witness.got[name][:len(recovered)], name  # exactly what came first, nothing else
     # every chunk closed 50 ms of log time before the kill is back; allow a generous lag of the recorder
-    assert len(by_topic[topics.PLANT_TRUTH]) >= kill_at // 2, report
+    truth_type, truth_cls, _ = watched[topics.PLANT_TRUTH]
+    recovered_truth = _steps_of([m.data for _, _, m in by_topic[topics.PLANT_TRUTH]], truth_type, truth_cls)
+    assert len(recovered_truth) >= kill_at // 2, report
     with RosbagsReader(bag_dir) as reader:
         assert reader.message_count == report.recovered_messages
         assert {c.topic for c in reader.connections} >= set(by_topic)

@@ -22,7 +22,8 @@ class LockStepDriver:
 
     def __init__(self, ros, voltage=scripted_voltage, skip=None, wrong_step=False, nan_at=None):
         from micropos_common import qos, topics
-        from micropos_msgs.msg import AxisCommand, AxisFeedback, PlantTruth
+        from micropos_common.batches import per_item
+        from micropos_msgs.msg import AxisCommand, AxisFeedback, PlantTruthBatch
         from micropos_msgs.srv import StartRun
 
         self.ros = ros
@@ -41,7 +42,7 @@ class LockStepDriver:
         # as a controller does: READY once its feedback readers and command writers have matched the plant
         self.readiness = ProgressReporter(self.node)
         self.readiness.announce_when_matched(feedback_subs, self.cmd_pubs)
-        self.truth_sub = self.node.create_subscription(PlantTruth, topics.PLANT_TRUTH, self.truth.append,
+        self.truth_sub = self.node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(self.truth.append),
                                                        qos.STREAM_QOS)
         from diagnostic_msgs.msg import DiagnosticArray
 

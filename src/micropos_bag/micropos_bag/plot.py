@@ -36,14 +36,15 @@ PLOTTABLE_TOPICS = tuple(
 
 def read_series(reader: BagReader, decoder: MessageDecoder, topics: set[str]) -> dict[str, dict[str, np.ndarray]]:
     """``{topic: {column: array}}`` for the given topics, with ``t_stamp`` (header stamp, s, or NaN) and
-    ``t_log`` (log time, s) columns; numeric columns only, in arrival order."""
+    ``t_log`` (log time, s) columns; numeric columns only, in arrival order; a batched topic gives a row per step."""
     rows: dict[str, list[dict]] = {t: [] for t in topics}
     for msg in reader.messages(topics):
-        flat = flatten(decoder.decode(msg))
-        if "header.stamp.sec" in flat:
-            flat["t_stamp"] = flat["header.stamp.sec"] + 1e-9 * flat["header.stamp.nanosec"]
-        flat["t_log"] = msg.log_time_ns * 1e-9
-        rows[msg.topic].append(flat)
+        for item in decoder.decode_items(msg):   # a batch (micropos_common.batches): a row per step
+            flat = flatten(item)
+            if "header.stamp.sec" in flat:
+                flat["t_stamp"] = flat["header.stamp.sec"] + 1e-9 * flat["header.stamp.nanosec"]
+            flat["t_log"] = msg.log_time_ns * 1e-9
+            rows[msg.topic].append(flat)
     out: dict[str, dict[str, np.ndarray]] = {}
     for topic, items in rows.items():
         if not items:

@@ -26,6 +26,8 @@ from typing import Any
 
 import yaml
 
+from micropos_common.batches import items_of
+
 from . import mcap_records as rec
 from .lock import writer_pid
 from .metadata import MetadataError, check_type_hash, metadata_yaml, parse_qos_profiles, read_metadata_yaml
@@ -397,6 +399,12 @@ class MessageDecoder:
         except Exception as exc:  # truncated or foreign bytes
             raise BagError(f"message on {message.topic} at {message.log_time_ns} does not decode as "
                            f"{message.type}: {exc}") from exc
+
+
+    def decode_items(self, message: BagMessage) -> list[Any]:
+        """The message's per-step records: the items of a batch (micropos_common.batches: /pickup/raw,
+        /pickup/estimate, /plant/truth), oldest first, or ``[the message]`` for any other type."""
+        return items_of(message.type, self.decode(message))
 
 
 def flatten(obj: Any, prefix: str = "") -> dict[str, Any]:

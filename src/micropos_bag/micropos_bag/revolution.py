@@ -25,12 +25,12 @@ def bag_revolution(path, nominal_radius_m: float) -> tuple[np.ndarray, np.ndarra
     decoder = MessageDecoder(reader.topics)
     rows = []
     for m in reader.messages([topic]):
-        msg = decoder.decode(m)
-        if topic == "/pickup/estimate" and not msg.valid:
-            continue
-        if getattr(msg, "over_range", False):
-            continue
-        rows.append((int(msg.step), float(msg.spindle_angle), float(msg.deflection)))
+        for msg in decoder.decode_items(m):
+            if topic == "/pickup/estimate" and not msg.valid:
+                continue
+            if getattr(msg, "over_range", False):
+                continue
+            rows.append((int(msg.step), float(msg.spindle_angle), float(msg.deflection)))
     if not rows:
         raise BagError(f"{path}: {topic} holds no valid sample")
     rows.sort()

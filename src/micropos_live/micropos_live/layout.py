@@ -7,12 +7,14 @@ Four panels, left to right and top to bottom:
 * voltages: ``/table/x/command.voltage`` and ``/table/y/command.voltage`` (V, as the plant applies them);
 * controller modes: ``/table/x/controller_state.mode`` and ``/table/y/controller_state.mode`` as state transitions
   (0 idle, 1 approach, 2 capture, 3 hold, 4 breakaway, 5 fault);
-* the pick-up against the spindle: ``/pickup/raw.deflection`` (m) over ``/pickup/raw.spindle_angle`` (rad), and
-  ``/pickup/estimate.deflection`` over ``/pickup/estimate.spindle_angle``: an x-y plot, each series with its own
-  message's angle.
+* the pick-up against the spindle: ``/pickup/raw.samples[:].deflection`` (m) over
+  ``/pickup/raw.samples[:].spindle_angle`` (rad), and the same of ``/pickup/estimate.estimates[:]``: an x-y plot,
+  each series with its own samples' angles (the two topics are batches, micropos_common.batches; ``[:]`` plots
+  every sample of a message).
 
-Each series is a Foxglove message path ``/topic.field``: :data:`SERIES` lists them, so a test can check each
-against the topic's message definition. Regenerate the file with ``micropos live --layout > docs/...``.
+Each series is a Foxglove message path ``/topic.field`` or ``/topic.items[:].field``: :data:`SERIES` lists them,
+so a test can check each against the topic's message definition. Regenerate the file with
+``micropos live --layout > docs/...``.
 """
 
 from __future__ import annotations
@@ -22,17 +24,18 @@ SERIES = {
                         "/table/x/reference.position", "/table/y/reference.position"),
     "voltages": ("/table/x/command.voltage", "/table/y/command.voltage"),
     "controller modes": ("/table/x/controller_state.mode", "/table/y/controller_state.mode"),
-    "pick-up against spindle angle": ("/pickup/raw.deflection", "/pickup/estimate.deflection"),
+    "pick-up against spindle angle": ("/pickup/raw.samples[:].deflection", "/pickup/estimate.estimates[:].deflection"),
 }
 """Each panel's series (message paths); the pick-up panel's x values are :data:`X_PATHS`."""
-X_PATHS = {"/pickup/raw.deflection": "/pickup/raw.spindle_angle",
-           "/pickup/estimate.deflection": "/pickup/estimate.spindle_angle"}
+X_PATHS = {"/pickup/raw.samples[:].deflection": "/pickup/raw.samples[:].spindle_angle",
+           "/pickup/estimate.estimates[:].deflection": "/pickup/estimate.estimates[:].spindle_angle"}
 LABELS = {
     "/table/x/feedback.position": "x measured (m)", "/table/y/feedback.position": "y measured (m)",
     "/table/x/reference.position": "x set-point (m)", "/table/y/reference.position": "y set-point (m)",
     "/table/x/command.voltage": "x voltage (V)", "/table/y/command.voltage": "y voltage (V)",
     "/table/x/controller_state.mode": "x mode", "/table/y/controller_state.mode": "y mode",
-    "/pickup/raw.deflection": "pick-up raw (m)", "/pickup/estimate.deflection": "pick-up estimate (m)",
+    "/pickup/raw.samples[:].deflection": "pick-up raw (m)",
+    "/pickup/estimate.estimates[:].deflection": "pick-up estimate (m)",
 }
 
 

@@ -1,12 +1,12 @@
 """centring_node: turns revolutions of the estimated pick-up signal into X and Y set-points.
 
-Subscribes to ``/pickup/estimate`` and both axes' ``controller_state``; publishes
-``/table/{x,y}/reference`` (each for the step ``apply_at_step``, ``set_point_lead_s`` after the revolution it
-comes from), ``/centring/status`` and ``/plant/progress`` (micropos_msgs/Progress: the newest estimate
-step taken in, every ``progress_period_steps`` estimates; a plant with ``pace_window_steps`` set does not run
-more than that many steps ahead of it, so the estimate's lag is bounded by design). A centring run is started by the
-``/centring/start`` service (std_srvs/Trigger) or the ``/centring/centre`` action
-(micropos_msgs/action/Centre, with feedback per cycle). The logic is the pure
+Subscribes to ``/pickup/estimate`` (batches, :mod:`micropos_common.batches`, taken in estimate by estimate) and
+both axes' ``controller_state``; publishes ``/table/{x,y}/reference`` (each for the step ``apply_at_step``,
+``set_point_lead_s`` after the revolution it comes from), ``/centring/status`` and ``/plant/progress``
+(micropos_msgs/Progress: the newest estimate step taken in, every ``progress_period_steps`` estimates; a plant with
+``pace_window_steps`` set does not run more than that many steps ahead of it, so the estimate's lag is bounded by
+design). A centring run is started by the ``/centring/start`` service (std_srvs/Trigger) or the
+``/centring/centre`` action (micropos_msgs/action/Centre, with feedback per cycle). The logic is the pure
 :class:`micropos_pickup.centring.CentringController`; this node only moves messages in and out.
 """
 
@@ -33,7 +33,7 @@ from micropos_common.parameters import ParameterSet
 from micropos_common.progress import ProgressReporter
 from micropos_common.step_clock import StepClock
 from micropos_msgs.action import Centre
-from micropos_msgs.msg import AxisReference, CentringStatus, ControllerState, PickupEstimate
+from micropos_msgs.msg import AxisReference, CentringStatus, ControllerState, PickupEstimate, PickupEstimateBatch
 from micropos_pickup.centring import CentringController, Done, SetPoint, Status
 from micropos_pickup.estimator import frequency_response, lag_s, tuning
 from micropos_plant.params import ParameterError, load_model
@@ -76,7 +76,7 @@ class CentringNode(Node):
                                for a in topics.AXES}
         self.status_pub = self.create_publisher(CentringStatus, topics.CENTRING_STATUS, qos.STATUS_QOS)
         self.progress = ProgressReporter(self, self.progress_period_steps)
-        self.estimate_sub = self.create_subscription(PickupEstimate, topics.PICKUP_ESTIMATE, self.on_estimate,
+        self.estimate_sub = self.create_subscription(PickupEstimateBatch, topics.PICKUP_ESTIMATE, self.on_estimates,
                                                      qos.STREAM_QOS)
         self.state_subs = [
             self.create_subscription(ControllerState, topics.controller_state_topic(a),
@@ -117,6 +117,11 @@ class CentringNode(Node):
         return SetParametersResult(successful=True)
 
     # -- inputs --------------------------------------------------------------------------------
+    def on_estimates(self, batch: PickupEstimateBatch) -> None:
+        """A batch of estimates (micropos_common.batches), taken in one by one in step order."""
+        for msg in batch.estimates:
+            self.on_estimate(msg)
+
     def on_estimate(self, msg: PickupEstimate) -> None:
         future = self.step_clock.from_the_future(msg.step)
         if future:

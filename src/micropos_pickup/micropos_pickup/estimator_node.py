@@ -1,12 +1,13 @@
 """pickup_estimator_node: the Kalman estimate of the pick-up deflection on the ROS graph.
 
-Subscribes to ``/pickup/raw``; publishes one ``/pickup/estimate`` per raw sample (the filter of
-:mod:`micropos_pickup.estimator`, built on the plant's own pick-up arm model); over-range, NaN and
+Subscribes to ``/pickup/raw``; publishes one ``/pickup/estimate`` batch per raw batch, with one estimate per raw
+sample (the filter of :mod:`micropos_pickup.estimator`, built on the model's pick-up arm; the batches of
+:mod:`micropos_common.batches`, filtered sample by sample in step order); over-range, NaN and
 out-of-order samples are skipped (predict only, ``valid`` false) and reported on ``/diagnostics``; so is, under
 simulated time, a sample whose step is far ahead of the node's clock (no estimate for it). It reports on
 ``/plant/progress`` (micropos_msgs/Progress): READY once its raw subscription has matched the plant, then the
 newest sample taken every 10 steps, so that a paced plant neither starts before it can hear the samples nor runs
-more than its window ahead of it.
+more than its window ahead of it (one report per batch, for the newest sample of the batch).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
 from micropos_common.progress import ProgressReporter
 from micropos_common.step_clock import StepClock
-from micropos_msgs.msg import PickupEstimate, PickupSample
+from micropos_msgs.msg import PickupEstimate, PickupEstimateBatch, PickupSample, PickupSampleBatch
 from micropos_pickup.estimator import SKIP_OUT_OF_ORDER, PickupEstimator
 from micropos_plant.params import ParameterError, load_model
 from micropos_plant.pickup import PickupArm
@@ -52,8 +53,8 @@ class EstimatorNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self.diag = Diagnostics(self, "pickup")
         self.step_clock = StepClock(self, self.params.sample_period_s)
-        self.estimate_pub = self.create_publisher(PickupEstimate, topics.PICKUP_ESTIMATE, qos.STREAM_QOS)
-        self.raw_sub = self.create_subscription(PickupSample, topics.PICKUP_RAW, self.on_raw, qos.STREAM_QOS)
+        self.estimate_pub = self.create_publisher(PickupEstimateBatch, topics.PICKUP_ESTIMATE, qos.STREAM_QOS)
+        self.raw_sub = self.create_subscription(PickupSampleBatch, topics.PICKUP_RAW, self.on_raw, qos.STREAM_QOS)
         # a consumer of the plant's samples: a paced plant waits for it (its inputs matched, its samples taken in)
         self.progress = ProgressReporter(self)
         self.progress.announce_when_matched([self.raw_sub])
@@ -65,20 +66,31 @@ class EstimatorNode(Node):
                 self.get_logger().info(f"filter preset now {param.value}; filter restarted")
         return SetParametersResult(successful=True)
 
-    def on_raw(self, msg: PickupSample) -> None:
+    def on_raw(self, batch: PickupSampleBatch) -> None:
+        estimates = [est for est in map(self._estimate, batch.samples) if est is not None]
+        if not estimates:
+            return
+        out = PickupEstimateBatch(estimates=estimates)
+        out.header, out.step = estimates[-1].header, estimates[-1].step
+        self.estimate_pub.publish(out)
+        self.progress.taken(out.step)
+
+    def _estimate(self, msg: PickupSample) -> PickupEstimate | None:
+        """One sample through the filter: its estimate, or None for a sample that gets none (rejected, from the
+        future, out of order), said on /diagnostics."""
         future = self.step_clock.from_the_future(msg.step)
         if future:
             self.diag.reject("sample skipped", future)
-            return
+            return None
         try:
             out = self.estimator.update(msg.step, msg.deflection, bool(msg.over_range))
         except ValueError as exc:
             self.diag.reject("sample rejected", str(exc))
-            return
+            return None
         if not out.valid:
             self.diag.reject("sample skipped", f"step {msg.step}: {out.skipped_reason}")
             if out.skipped_reason.startswith(SKIP_OUT_OF_ORDER):
-                return
+                return None
         est = PickupEstimate()
         est.header = msg.header
         est.step = msg.step
@@ -91,9 +103,7 @@ class EstimatorNode(Node):
         est.innovation_variance = out.innovation_variance
         est.valid = out.valid
         est.over_range = bool(msg.over_range)
-        self.estimate_pub.publish(est)
-        self.progress.taken(msg.step)
-
+        return est
 
 def main(args=None) -> int:
     return run(EstimatorNode, args, "pickup_estimator_node")

@@ -1,7 +1,9 @@
 """plant_node: the simulated machine on the ROS graph, and in lock-step mode its master clock.
 
 Publishes ``/clock``, ``/table/{x,y}/feedback``, ``/pickup/raw`` and ``/plant/truth``; subscribes
-to ``/table/{x,y}/command``; services ``/plant/start`` (micropos_msgs/StartRun) and
+to ``/table/{x,y}/command``; the pick-up samples and the truth go out in batches of ``batch_steps`` steps
+(default 10; :mod:`micropos_common.batches`: cut after step k when (k + 1) % batch_steps == 0 and after a run's
+last step), the feedback every step; services ``/plant/start`` (micropos_msgs/StartRun) and
 ``/plant/set_part_pose`` (micropos_msgs/SetPartPose); faults and rejected inputs on ``/diagnostics``.
 
 A run's first step goes out once every reader the graph shows on the plant's streams has matched the plant's
@@ -59,11 +61,19 @@ from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from micropos_common import qos, topics
+from micropos_common import batches, qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
-from micropos_msgs.msg import AxisCommand, AxisFeedback, PickupSample, PlantTruth, Progress
+from micropos_msgs.msg import (
+    AxisCommand,
+    AxisFeedback,
+    PickupSample,
+    PickupSampleBatch,
+    PlantTruth,
+    PlantTruthBatch,
+    Progress,
+)
 from micropos_msgs.srv import SetPartPose, StartRun
 from micropos_plant.machine import Machine
 from micropos_plant.params import ParameterError, load_params
@@ -112,6 +122,13 @@ class PlantNode(Node):
         self.pace_window_steps = p.int(
             "pace_window_steps", 0, 0, 100000, "lock-step: publish step k only once every consumer reporting on "
             "/plant/progress has reported step k - N; 0: wait for none", read_only=True)
+        self.batch_steps = p.int("batch_steps", batches.DEFAULT_BATCH_STEPS, 1, batches.MAX_BATCH_STEPS,
+                                 "pick-up samples and truth go out in batches of this many steps (1: a message "
+                                 "a step); feedback goes out every step", read_only=True)
+        try:
+            batches.check_batch_steps(self.batch_steps, self.pace_window_steps)
+        except ValueError as exc:
+            raise StartupError(str(exc)) from exc
         consumers = p.string("pace_consumers", "", "lock-step, with pace_window_steps: the consumers (node names, "
                              "comma-separated) waited for from a run's first step, before their first report",
                              read_only=True)
@@ -152,8 +169,10 @@ class PlantNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK_QOS)
         self.feedback_pubs = [self.create_publisher(AxisFeedback, topics.feedback_topic(a), qos.STREAM_QOS)
                               for a in topics.AXES]
-        self.raw_pub = self.create_publisher(PickupSample, topics.PICKUP_RAW, qos.STREAM_QOS)
-        self.truth_pub = self.create_publisher(PlantTruth, topics.PLANT_TRUTH, qos.STREAM_QOS)
+        self.raw_pub = self.create_publisher(PickupSampleBatch, topics.PICKUP_RAW, qos.STREAM_QOS)
+        self.truth_pub = self.create_publisher(PlantTruthBatch, topics.PLANT_TRUTH, qos.STREAM_QOS)
+        self.raw_batch: list[PickupSample] = []     # this batch's samples and truth, not yet sent
+        self.truth_batch: list[PlantTruth] = []
         self.stream_pubs = (self.clock_pub, *self.feedback_pubs, self.raw_pub, self.truth_pub)
         self.command_subs = [
             self.create_subscription(AxisCommand, topics.command_topic(a),
@@ -369,7 +388,8 @@ class PlantNode(Node):
         self.machine.step(ux, uy)
         if self.end_step is not None and self.machine.k >= self.end_step:
             self.running = False
-            self.publish_truth(self.machine.sample())
+            self.truth_batch.append(self._truth(self.machine.sample()))
+            self.flush_batches()
             self.get_logger().info(f"run finished at step {self.machine.k}")
             return
         self._publish_or_hold()
@@ -441,7 +461,8 @@ class PlantNode(Node):
             self.running = False
             self.destroy_timer(self.rt_timer)
             if self.machine.k % self.truth_period_steps:
-                self.publish_truth(self.machine.sample())   # the run's last step always goes out
+                self.truth_batch.append(self._truth(self.machine.sample()))  # the run's last step always goes out
+            self.flush_batches()
 
     # -- publishing ----------------------------------------------------------------------------
     def publish_step(self) -> None:
@@ -470,11 +491,26 @@ class PlantNode(Node):
         raw.revolution = s.revolution
         raw.deflection = s.pickup_measured
         raw.over_range = s.over_range
-        self.raw_pub.publish(raw)
+        self.raw_batch.append(raw)
         if s.step % self.truth_period_steps == 0:
-            self.publish_truth(s)
+            self.truth_batch.append(self._truth(s))
+        if batches.batch_is_due(s.step, self.batch_steps):
+            self.flush_batches()
 
-    def publish_truth(self, s) -> None:
+    def flush_batches(self) -> None:
+        """Send the samples and truth collected since the last batch (micropos_common.batches), if any."""
+        if self.raw_batch:
+            batch = PickupSampleBatch(samples=self.raw_batch)
+            batch.header, batch.step = self.raw_batch[-1].header, self.raw_batch[-1].step
+            self.raw_pub.publish(batch)
+            self.raw_batch = []
+        if self.truth_batch:
+            batch = PlantTruthBatch(states=self.truth_batch)
+            batch.header, batch.step = self.truth_batch[-1].header, self.truth_batch[-1].step
+            self.truth_pub.publish(batch)
+            self.truth_batch = []
+
+    def _truth(self, s) -> PlantTruth:
         tr = PlantTruth()
         _stamp(tr.header.stamp, s.step * self.period_ns)
         tr.header.frame_id = "table"
@@ -490,8 +526,7 @@ class PlantNode(Node):
         tr.spindle_angle = s.spindle_angle
         tr.pickup_deflection = s.pickup_deflection
         tr.surface_radius = s.surface_radius
-        self.truth_pub.publish(tr)
-
+        return tr
 
 def main(args=None) -> int:
     return run(PlantNode, args, "plant_node")

@@ -203,7 +203,8 @@ def _plot(args) -> int:
 
 
 def export_rows(path: str, topic: str) -> tuple[list[str], list[dict]]:
-    """(columns, rows) of one topic: ``log_time_ns``, ``publish_time_ns``, then the flattened fields."""
+    """(columns, rows) of one topic: ``log_time_ns``, ``publish_time_ns``, then the flattened fields; a batched
+    topic (micropos_common.batches) gives one row per step."""
     from micropos_bag.reader import BagReader, MessageDecoder, flatten
 
     with BagReader(path) as reader:
@@ -212,11 +213,12 @@ def export_rows(path: str, topic: str) -> tuple[list[str], list[dict]]:
         columns: dict[str, None] = {"log_time_ns": None, "publish_time_ns": None}
         rows = []
         for msg in reader.messages([topic]):
-            row = {"log_time_ns": msg.log_time_ns, "publish_time_ns": msg.publish_time_ns}
-            for key, value in flatten(decoder.decode(msg)).items():
-                row[key] = int(value) if isinstance(value, bool) else value
-                columns.setdefault(key, None)
-            rows.append(row)
+            for item in decoder.decode_items(msg):   # a batched topic: a row per step, with its batch's times
+                row = {"log_time_ns": msg.log_time_ns, "publish_time_ns": msg.publish_time_ns}
+                for key, value in flatten(item).items():
+                    row[key] = int(value) if isinstance(value, bool) else value
+                    columns.setdefault(key, None)
+                rows.append(row)
     return list(columns), rows
 
 

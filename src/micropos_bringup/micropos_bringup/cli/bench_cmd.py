@@ -18,6 +18,9 @@ def add_parser(sub) -> None:
     g.add_argument("--live", type=int, nargs="?", const=0, default=None, metavar="PORT",
                    help="with the live node serving the graph (no client; any free port unless given): its cost; "
                         "bench/live.py also measures it with a client watching every channel")
+    g.add_argument("--batch-steps", type=int, default=None, metavar="N",
+                   help="the plant's batch_steps: pick-up samples and truth N steps to a message (default: the "
+                        "plant's, 10; 1: a message a step, as before batching)")
     g.set_defaults(func=run_graph)
     r = b.add_parser("realtime", help="plant on a 1 kHz wall timer: deadline misses and feedback-to-command latency")
     r.add_argument("--seconds", type=float, default=10.0)
@@ -73,9 +76,17 @@ def run_graph(args) -> int:
     except (BenchUnavailable, ValueError) as exc:
         print(f"micropos bench graph: {exc}", file=sys.stderr)
         return 2
+    from micropos_common.batches import MAX_BATCH_STEPS
+
+    if args.batch_steps is not None and not 1 <= args.batch_steps <= MAX_BATCH_STEPS:
+        print(f"micropos bench graph: --batch-steps {args.batch_steps} must be in [1, {MAX_BATCH_STEPS}]",
+              file=sys.stderr)
+        return 2
+    overrides = {} if args.batch_steps is None else {"plant": {"batch_steps": args.batch_steps}}
     d = graph_speed(args.seconds, default_run_dir("bench-graph", args.out), _progress(args), not args.no_record,
-                    live=live)
+                    overrides, live=live)
     d["live"] = live is not None
+    d["batch_steps"] = args.batch_steps
     _show(d, args.json)
     return 0
 

@@ -154,9 +154,10 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
     from std_srvs.srv import Trigger
 
     from micropos_common import qos, topics
+    from micropos_common.batches import per_item
     from micropos_common.progress import ProgressReporter
     from micropos_control.compute_stats import COMPUTE_STATUS
-    from micropos_msgs.msg import CentringStatus, PickupEstimate, PickupSample, PlantTruth
+    from micropos_msgs.msg import CentringStatus, PickupEstimateBatch, PickupSampleBatch, PlantTruthBatch
 
     unknown = [n for n in external if n not in CENTRING_NODES]
     if unknown:
@@ -206,9 +207,12 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
         node.create_subscription(Clock, topics.CLOCK, lambda m: plant_step.__setitem__(
             0, round((m.clock.sec + 1e-9 * m.clock.nanosec) / 1e-3)), qos.CLOCK_QOS)
         streams = [] if from_bag else [
-            node.create_subscription(PlantTruth, topics.PLANT_TRUTH, collected(s.on_truth), qos.STREAM_QOS),
-            node.create_subscription(PickupSample, topics.PICKUP_RAW, collected(s.on_raw), qos.STREAM_QOS),
-            node.create_subscription(PickupEstimate, topics.PICKUP_ESTIMATE, collected(s.on_est), qos.STREAM_QOS)]
+            node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(collected(s.on_truth)),
+                                     qos.STREAM_QOS),
+            node.create_subscription(PickupSampleBatch, topics.PICKUP_RAW, per_item(collected(s.on_raw)),
+                                     qos.STREAM_QOS),
+            node.create_subscription(PickupEstimateBatch, topics.PICKUP_ESTIMATE, per_item(collected(s.on_est)),
+                                     qos.STREAM_QOS)]
         client = node.create_client(Trigger, topics.CENTRE_SERVICE)
         if not job.spin_until(client.service_is_ready, 20.0):
             raise JobError("the centring node's start service did not appear")
@@ -268,7 +272,8 @@ def streams_from(bag_dir: Path, s: _Streams) -> None:
             present = [t for t in STREAM_TOPICS if t in {i.name for i in reader.topics}]
             decoder = MessageDecoder([reader.topic(t) for t in present])
             for m in reader.messages(present):
-                take[m.topic](decoder.decode(m))
+                for item in decoder.decode_items(m):   # a batch's per-step records, oldest first
+                    take[m.topic](item)
     except BagError as exc:
         raise JobError(f"the run's bag {bag_dir} cannot be read back: {exc}") from exc
 

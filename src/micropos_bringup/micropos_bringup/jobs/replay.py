@@ -15,7 +15,9 @@ settings cycle 1 (before any move) is the comparison that means most; later cycl
 moves did, and the replayed centring may not take the recorded table as settled on its own set-points.
 
 Refused with :class:`ReplayError` (exit 2): a path that is not a bag, a bag without ``/pickup/raw`` and
-``/centring/status`` (another tool's, or a run without a centring), a parameter override of an unknown node.
+``/centring/status`` (another tool's, or a run without a centring), a bag whose ``/pickup/raw`` is not of the
+batch type the estimator takes (recorded before the samples travelled in batches), a parameter override of an
+unknown node.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from pathlib import Path
 from micropos_bringup.jobs.graph_job import GraphJob, JobError
 
 REPLAY_NODES = ("pickup_estimator", "centring")
+RAW_TYPE = "micropos_msgs/msg/PickupSampleBatch"   # what the estimator subscribes to (micropos_common.batches)
 RECORDED_TOPICS = ("/clock", "/pickup/raw", "/table/x/controller_state", "/table/y/controller_state")
 STATE_MEASURING, STATE_CENTRED, STATE_FAILED, STATE_PAUSED = 1, 3, 4, 5     # micropos_msgs/CentringStatus
 
@@ -95,6 +98,11 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
     say = progress or (lambda text: None)
     try:
         with BagReader(bag) as reader:
+            raw_type = next((i.type for i in reader.topics if i.name == "/pickup/raw"), RAW_TYPE)
+            if raw_type != RAW_TYPE:
+                raise ReplayError(f"{bag}: its /pickup/raw carries {raw_type}, not {RAW_TYPE}: recorded before the "
+                                  "samples travelled in batches, it cannot feed this estimator (the bag tools still "
+                                  "read it)")
             plan = playback_plan(reader, [t for t in RECORDED_TOPICS if t in {i.name for i in reader.topics}],
                                  require=("/pickup/raw", topics.CENTRING_STATUS))
             status_info = reader.topic(topics.CENTRING_STATUS)

@@ -410,13 +410,15 @@ def _measure(job, collector: _Collector, req: SeparationRequest, where: str, cou
     measured again (up to ``attempts`` times) when samples were lost and the revolution has a gap."""
     from micropos_bringup.jobs.graph_job import JobError
     from micropos_common import qos, topics
-    from micropos_msgs.msg import PickupEstimate, PickupSample, PlantTruth
+    from micropos_common.batches import per_item
+    from micropos_msgs.msg import PickupEstimateBatch, PickupSampleBatch, PlantTruthBatch
 
     node = job.node
-    kind, topic = ((PickupEstimate, topics.PICKUP_ESTIMATE) if req.signal == "estimate"
-                   else (PickupSample, topics.PICKUP_RAW))
-    subs = [node.create_subscription(kind, topic, collector.on_signal, qos.STREAM_QOS),
-            node.create_subscription(PlantTruth, topics.PLANT_TRUTH, collector.on_truth, qos.STREAM_QOS)]
+    kind, topic = ((PickupEstimateBatch, topics.PICKUP_ESTIMATE) if req.signal == "estimate"
+                   else (PickupSampleBatch, topics.PICKUP_RAW))
+    subs = [node.create_subscription(kind, topic, per_item(collector.on_signal), qos.STREAM_QOS),
+            node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(collector.on_truth),
+                                     qos.STREAM_QOS)]
     why = ""
     try:
         for attempt in range(attempts):

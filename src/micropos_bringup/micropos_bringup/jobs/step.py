@@ -61,9 +61,10 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
     from diagnostic_msgs.msg import DiagnosticArray
 
     from micropos_common import qos, topics
+    from micropos_common.batches import per_item
     from micropos_common.progress import ProgressReporter
     from micropos_control.compute_stats import COMPUTE_STATUS
-    from micropos_msgs.msg import AxisReference, ControllerState, PlantTruth
+    from micropos_msgs.msg import AxisReference, ControllerState, PlantTruthBatch
 
     files = write_machine_files(req.machine, Path(run_dir))
     check_request(req, files.model)
@@ -97,7 +98,7 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
             truth.append(msg)
             reporter.taken(msg.step)
 
-        truth_sub = node.create_subscription(PlantTruth, topics.PLANT_TRUTH, on_truth, qos.STREAM_QOS)
+        truth_sub = node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(on_truth), qos.STREAM_QOS)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS_QOS)
         for a in topics.AXES:
             node.create_subscription(ControllerState, topics.controller_state_topic(a), states[a].append,
