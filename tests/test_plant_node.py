@@ -24,13 +24,17 @@ def _truth_table(truth) -> np.ndarray:
 
 
 def _run_plant(ros, launch_node, seed: int, load: bool = False, steps: int = STEPS, extra=(),
-               before=None) -> np.ndarray:
+               before=None, until=None) -> np.ndarray:
+    """A lock-step run of ``steps``; ``before(driver)`` adds to the driver's node, and the run's end waits for
+    ``until()`` too (what those additions expect) before the nodes go."""
     plant = launch_node("micropos_plant", "plant_node", "-p", f"seed:={seed}", *extra)
     driver = LockStepDriver(ros)
     if before is not None:
         before(driver)
     with cpu_hogs(2 if load else 0):
         truth = driver.run(steps)
+    if until is not None:
+        assert ros.spin_until(until, 10.0), "the run's end: what the caller waits for did not come"
     assert plant.stop() == 0, plant.output()
     for node in list(ros.nodes):
         ros.executor.remove_node(node)
@@ -66,9 +70,10 @@ def test_samples_and_truth_go_out_in_batches_cut_by_step_every_step_once_in_orde
         sub = driver.node.create_subscription(PickupSampleBatch, topics.PICKUP_RAW, raw.append, qos.STREAM_QOS)
         assert ros.spin_until(lambda: sub.get_publisher_count() > 0, 20.0)   # matched on this side: no batch lost
 
+    # the last batch goes with the run's last truth: the driver may take that one first
     batched = _run_plant(ros, launch_node, seed=5, steps=steps, before=subscribe,
+                         until=lambda: bool(raw) and raw[-1].step == steps - 1,
                          extra=("-p", "batch_steps:=7", "-p", "truth_period_steps:=3"))
-    assert ros.spin_until(lambda: raw and raw[-1].step == steps - 1, 10.0)
     assert [m.step for b in raw for m in b.samples] == list(range(steps))
     ends = [b.step for b in raw]
     assert ends == [k for k in range(steps) if (k + 1) % 7 == 0] + [steps - 1]

@@ -43,13 +43,19 @@ def test_pure_core_modules_do_not_import_rclpy(path: Path):
                      for a in node.names]
         for name in names:
             assert name.split(".")[0] != "rclpy", f"{path.name} imports {name}"
-            assert not name.startswith("micropos_common") or name == "micropos_common.topics", name
+            assert not name.startswith("micropos_common") or name in PURE_COMMON, name
 
 
-def test_topic_names_module_is_pure():
-    tree = ast.parse((TOP / "src" / "micropos_common" / "micropos_common" / "topics.py").read_text())
+#: the modules of micropos_common a pure core may import: the graph's contracts, without rclpy
+PURE_COMMON = ("micropos_common.topics", "micropos_common.batches")
+
+
+@pytest.mark.parametrize("module", PURE_COMMON)
+def test_the_contract_modules_of_micropos_common_are_pure(module: str):
+    tree = ast.parse((TOP / "src" / "micropos_common" / f"{module.replace('.', '/')}.py").read_text())
     imports = [n for n in ast.walk(tree) if isinstance(n, (ast.Import, ast.ImportFrom))]
-    assert all(isinstance(n, ast.ImportFrom) and n.module == "__future__" for n in imports)
+    allowed = ("__future__", "typing", "collections.abc")
+    assert all(isinstance(n, ast.ImportFrom) and n.module in allowed for n in imports), module
 
 
 @pytest.mark.parametrize("pkg", PY_PACKAGES)
