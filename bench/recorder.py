@@ -16,8 +16,10 @@ test, and this driver. The subscriber is either
 
 Rates go up until a trial loses a message; the highest clean one is the sustained rate. The graph's own rate
 is counted from the graph description (micropos_bringup/graph.py): every topic published once per 1 kHz
-lock-step step, plus one /diagnostics per node and second, per simulated second; the lock-step graph runs at up
-to about 2x real time. Goal: at least 20,000 messages/s, ten times a full 1 kHz graph.
+lock-step step, but the batched streams (/pickup/raw, /pickup/estimate, /plant/truth: one batch of 10 steps per
+10 steps, micropos_common.batches; flooded here as such batches), plus one /diagnostics per node and second, per
+simulated second; the lock-step graph runs at up to about 2x real time. Goal: at least 20,000 messages/s, ten
+times a full 1 kHz graph.
 Uses ROS_DOMAIN_ID from the environment (62 if unset), discovery on this host.
 """
 
@@ -40,6 +42,7 @@ GOAL_MSG_S = 20_000
 SAMPLE_RATE_HZ = 1000
 DEFAULT_RATES = (5_000, 10_000, 15_000, 20_000, 25_000, 30_000, 40_000, 50_000, 60_000, 80_000)
 EVENT_TOPICS = ("reference", "status")  # published per centring cycle, not per step
+# /plant/progress: each paced consumer's report, every 10 steps or batch (about 200 messages/s in all): left out
 
 
 def _bench_topics(graph_qos: bool | None = None):
@@ -58,15 +61,15 @@ def _bench_topics(graph_qos: bool | None = None):
         AxisCommand,
         AxisFeedback,
         ControllerState,
-        PickupEstimate,
-        PickupSample,
-        PlantTruth,
+        PickupEstimateBatch,
+        PickupSampleBatch,
+        PlantTruthBatch,
     )
 
     out = {"/bench/clock": ("rosgraph_msgs/msg/Clock", Clock, qos.CLOCK_QOS if graph_qos else qos.STREAM_QOS),
-           "/bench/pickup/raw": ("micropos_msgs/msg/PickupSample", PickupSample, qos.STREAM_QOS),
-           "/bench/pickup/estimate": ("micropos_msgs/msg/PickupEstimate", PickupEstimate, qos.STREAM_QOS),
-           "/bench/plant/truth": ("micropos_msgs/msg/PlantTruth", PlantTruth, qos.STREAM_QOS)}
+           "/bench/pickup/raw": ("micropos_msgs/msg/PickupSampleBatch", PickupSampleBatch, qos.STREAM_QOS),
+           "/bench/pickup/estimate": ("micropos_msgs/msg/PickupEstimateBatch", PickupEstimateBatch, qos.STREAM_QOS),
+           "/bench/plant/truth": ("micropos_msgs/msg/PlantTruthBatch", PlantTruthBatch, qos.STREAM_QOS)}
     for axis in ("x", "y"):
         out[f"/bench/table/{axis}/feedback"] = ("micropos_msgs/msg/AxisFeedback", AxisFeedback, qos.STREAM_QOS)
         out[f"/bench/table/{axis}/command"] = ("micropos_msgs/msg/AxisCommand", AxisCommand, qos.STREAM_QOS)
@@ -76,12 +79,21 @@ def _bench_topics(graph_qos: bool | None = None):
 
 
 def _payloads(cls, n: int) -> list[bytes]:
-    """``n`` serialized messages of ``cls`` with realistic contents (stamps, step indices, short strings)."""
+    """``n`` serialized messages of ``cls`` with realistic contents (stamps, step indices, short strings; a batch type
+    holds DEFAULT_BATCH_STEPS items)."""
+    import importlib
+
     from rclpy.serialization import serialize_message
 
+    from micropos_common.batches import BATCH_ITEMS, DEFAULT_BATCH_STEPS
+
+    field = BATCH_ITEMS.get(f"micropos_msgs/msg/{cls.__name__}")
     out = []
     for k in range(n):
         msg = cls()
+        if field:
+            item = getattr(importlib.import_module("micropos_msgs.msg"), cls.__name__.removesuffix("Batch"))
+            setattr(msg, field, [item(step=k) for _ in range(DEFAULT_BATCH_STEPS)])
         if hasattr(msg, "header"):
             msg.header.stamp.sec, msg.header.stamp.nanosec = divmod(k * 1_000_000, 1_000_000_000)
             msg.header.frame_id = "x"
@@ -102,12 +114,16 @@ def graph_rate() -> tuple[int, float, list[str]]:
     bench = _bench_topics()
     sizes = {name.removeprefix("/bench"): len(_payloads(cls, 1)[0]) for name, (_, cls, _) in bench.items()}
     specs = graph()
-    per_step = sorted({t for s in specs for t in s.publishes if not t.endswith(EVENT_TOPICS)})
+    per_step = sorted({t for s in specs for t in s.publishes
+                       if not t.endswith(EVENT_TOPICS) and t != "/plant/progress"})
     missing = set(per_step) - set(sizes)
     if missing:
         raise SystemExit(f"bench topics lack {sorted(missing)}: update _bench_topics()")
-    messages = SAMPLE_RATE_HZ * len(per_step) + len(specs)  # + one /diagnostics per node and second
-    size = SAMPLE_RATE_HZ * sum(sizes[t] for t in per_step) + len(specs) * _diagnostics_size()
+    from micropos_common.batches import BATCHED_TOPICS, DEFAULT_BATCH_STEPS
+
+    rate = {t: SAMPLE_RATE_HZ / (DEFAULT_BATCH_STEPS if t in BATCHED_TOPICS else 1) for t in per_step}
+    messages = round(sum(rate.values())) + len(specs)  # + one /diagnostics per node and second
+    size = sum(rate[t] * sizes[t] for t in per_step) + len(specs) * _diagnostics_size()
     return messages, size, per_step
 
 

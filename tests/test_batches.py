@@ -4,9 +4,8 @@ batch as rclpy and rosbags (an independent CDR decoder) give them."""
 from __future__ import annotations
 
 import pytest
-from conftest import requires_ros
 
-from micropos_common.batches import BATCH_ITEMS, batch_is_due, check_batch_steps, items_of, per_item
+from micropos_common.batches import batch_is_due, check_batch_steps
 
 
 def test_a_batch_is_cut_after_every_multiple_of_its_size_so_every_step_is_in_exactly_one():
@@ -18,42 +17,46 @@ def test_a_batch_is_cut_after_every_multiple_of_its_size_so_every_step_is_in_exa
         assert [k for span in spans for k in span] == list(range(cuts[-1] + 1))
 
 
-def test_batch_sizes_beyond_range_or_over_half_the_pace_window_are_refused():
+def test_batch_sizes_beyond_range_or_a_window_short_of_a_batch_and_a_reporting_period_are_refused():
     check_batch_steps(10, 50)
     check_batch_steps(25, 0)       # unpaced: any size in range
     check_batch_steps(10, 20)
-    for size, window in ((0, 0), (26, 0), (11, 20), (25, 49)):
+    check_batch_steps(25, 35)
+    for size, window in ((0, 0), (26, 0), (11, 20), (5, 14), (25, 34)):
         with pytest.raises(ValueError, match="batch_steps"):
             check_batch_steps(size, window)
 
 
-@requires_ros
-def test_items_of_a_batch_are_its_per_step_messages_from_rclpy_and_from_rosbags_decoding_its_cdr():
-    from rclpy.serialization import serialize_message
-    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+def _first_stall(batch: int, window: int, period: int, flushes: bool, steps: int = 2000) -> int | None:
+    """A step-by-step model of a paced plant (step k is held while k - reported > window) and one consumer that
+    takes each batch when it is cut and reports as ProgressReporter does: every ``period`` steps taken, and at the
+    batch's end if it ``flushes``. Held means stalled: the consumer has taken every batch sent, no report can
+    come. Returns the step it stalls at, or None."""
+    reported, sent, first = 0, None, 0
+    for k in range(steps):
+        if k - reported > window:
+            return k
+        if batch_is_due(k, batch):
+            for step in range(first, k + 1):
+                if sent is None or not 0 <= step - sent < period:
+                    sent = reported = step
+            if flushes and sent != k:
+                sent = reported = k
+            first = k + 1
+    return None
 
-    from micropos_bag.schema import message_definition
-    from micropos_msgs.msg import PickupSample, PickupSampleBatch, PlantTruth, PlantTruthBatch
 
-    samples = [PickupSample(step=k, deflection=1e-6 * k, spindle_angle=0.01 * k) for k in (40, 41, 42)]
-    batch = PickupSampleBatch(step=42, samples=samples)
-    assert items_of("micropos_msgs/msg/PickupSampleBatch", batch) == samples
-    assert items_of("micropos_msgs/PickupSampleBatch", batch) == samples
-    lone = PlantTruth(step=3)
-    assert items_of("micropos_msgs/msg/PlantTruth", lone) == [lone]       # not a batch: itself
+@pytest.mark.parametrize(("batch", "window", "period", "flushes"),
+                         [(5, 15, 10, False), (25, 35, 10, False), (10, 20, 10, True), (25, 35, 30, True),
+                          (7, 17, 45, True), (10, 50, 10, False), (1, 11, 10, False)])
+def test_a_paced_plant_never_waits_for_a_report_that_cannot_come(batch, window, period, flushes):
+    check_batch_steps(batch, window)
+    assert _first_stall(batch, window, period, flushes) is None
 
-    got = []
-    per_item(got.append)(PlantTruthBatch(step=2, states=[PlantTruth(step=1), PlantTruth(step=2)]))
-    assert [t.step for t in got] == [1, 2]
 
-    type_name = "micropos_msgs/msg/PickupSampleBatch"
-    store = get_typestore(Stores.EMPTY)
-    store.register(get_types_from_msg(message_definition(type_name), type_name))
-    decoded = store.deserialize_cdr(serialize_message(batch), type_name)
-    assert [(int(m.step), float(m.deflection)) for m in items_of(type_name, decoded)] == [
-        (s.step, s.deflection) for s in samples]
-    got = []
-    per_item(got.append)(decoded)      # rosbags' class name, as for rclpy's
-    assert [int(m.step) for m in got] == [40, 41, 42]
-    assert set(BATCH_ITEMS) == {"micropos_msgs/msg/PickupSampleBatch", "micropos_msgs/msg/PickupEstimateBatch",
-                                "micropos_msgs/msg/PlantTruthBatch"}
+def test_the_model_finds_the_stall_of_a_window_the_rule_refuses():
+    """The check above can fail: a batch of 5 in a window of 10 stalled before the rule (the review found it)."""
+    with pytest.raises(ValueError):
+        check_batch_steps(5, 10)
+    assert _first_stall(5, 10, 10, flushes=False) is not None
+    assert _first_stall(10, 20, 45, flushes=False) is not None    # a long period without flushing: stalls too

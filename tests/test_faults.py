@@ -69,14 +69,16 @@ class Watch:
         self.raw: dict[int, object] = {}
         self.estimates: list = []
         subscribe = {
-            "truth": (PlantTruthBatch, topics.PLANT_TRUTH, per_item(self._taken("truth", self._on_truth)),
-                      qos.STREAM_QOS),
+            "truth": (PlantTruthBatch, topics.PLANT_TRUTH,
+                      per_item(self._taken("truth", self._on_truth), self._reporter.flush), qos.STREAM_QOS),
             "diag": (DiagnosticArray, topics.DIAGNOSTICS, self._on_diag, qos.DIAGNOSTICS_QOS),
             "status": (CentringStatus, topics.CENTRING_STATUS, self.status.append, qos.STATUS_QOS),
             "raw": (PickupSampleBatch, topics.PICKUP_RAW,
-                    per_item(self._taken("raw", lambda m: self.raw.__setitem__(m.step, m))), qos.STREAM_QOS),
+                    per_item(self._taken("raw", lambda m: self.raw.__setitem__(m.step, m)), self._reporter.flush),
+                    qos.STREAM_QOS),
             "estimates": (PickupEstimateBatch, topics.PICKUP_ESTIMATE,
-                          per_item(self._taken("estimates", self.estimates.append)), qos.STREAM_QOS),
+                          per_item(self._taken("estimates", self.estimates.append), self._reporter.flush),
+                          qos.STREAM_QOS),
         }
         for name in streams:
             if name == "states":

@@ -14,9 +14,13 @@ topic               batch type                             items field  per-step
 ==================  =====================================  ===========  ======================================
 
 Where a batch is cut: after step k when ``(k + 1) % batch_steps == 0``, and after a run's last step. The cut
-depends on the step alone, so a lock-step run sends the same batches on an idle and a loaded machine. A batch of
-``batch_steps`` steps delays its oldest item by ``batch_steps - 1`` steps (ms): a paced plant's window must be
-wider than that (``check_batch_steps``).
+depends on the step alone, so a lock-step run sends the same batches on an idle and a loaded machine.
+
+Pacing. A plant held at step k has sent the batches up to its last cut, at least step k - batch_steps. Each of the
+graph's consumers reports its newest step at the end of every batch (``ProgressReporter.flush``), so it lags the
+plant by at most one batch; one that reports only every 10 steps (``ProgressReporter``'s default period) lags by
+at most ``batch_steps + 9``. The window N must exceed that, or the plant waits for a report that cannot come:
+``check_batch_steps`` asks N >= batch_steps + PROGRESS_PERIOD_STEPS.
 """
 
 from __future__ import annotations
@@ -31,8 +35,13 @@ BATCH_ITEMS = {
     "micropos_msgs/msg/PlantTruthBatch": "states",
 }
 
+#: the topics that carry them (micropos_common.topics' names)
+BATCHED_TOPICS = ("/pickup/raw", "/pickup/estimate", "/plant/truth")
+
 DEFAULT_BATCH_STEPS = 10
 MAX_BATCH_STEPS = 25
+#: the default reporting period of a consumer on /plant/progress (micropos_common.progress.ProgressReporter)
+PROGRESS_PERIOD_STEPS = 10
 
 
 def batch_is_due(step: int, batch_steps: int) -> bool:
@@ -41,22 +50,25 @@ def batch_is_due(step: int, batch_steps: int) -> bool:
 
 
 def check_batch_steps(batch_steps: int, pace_window_steps: int) -> None:
-    """ValueError unless 1 <= ``batch_steps`` <= MAX_BATCH_STEPS and, with a pace window, the window is at least
-    twice the batch: a consumer reports the newest step of its last whole batch, up to ``batch_steps`` steps behind
-    the plant, and its reports go out every 10 steps."""
+    """ValueError unless 1 <= ``batch_steps`` <= MAX_BATCH_STEPS and, with a pace window (> 0), the window is at
+    least ``batch_steps + PROGRESS_PERIOD_STEPS`` (module docstring, Pacing)."""
     if not 1 <= batch_steps <= MAX_BATCH_STEPS:
         raise ValueError(f"batch_steps must be 1..{MAX_BATCH_STEPS}, got {batch_steps}")
-    if pace_window_steps and pace_window_steps < 2 * batch_steps:
-        raise ValueError(f"pace_window_steps {pace_window_steps} must be at least twice batch_steps "
-                         f"({batch_steps}): a consumer's report lags the plant by up to a batch")
+    if pace_window_steps and pace_window_steps < batch_steps + PROGRESS_PERIOD_STEPS:
+        raise ValueError(f"pace_window_steps {pace_window_steps} must be at least batch_steps ({batch_steps}) + "
+                         f"{PROGRESS_PERIOD_STEPS}: a consumer's report lags the plant by up to a batch and its "
+                         "reporting period")
 
 
-def per_item(callback: Callable[[Any], None]) -> Callable[[Any], None]:
+def per_item(callback: Callable[[Any], None], after: Callable[[], None] | None = None) -> Callable[[Any], None]:
     """A subscription callback for a batch type that hands each of the batch's items to ``callback``, oldest
-    first (the field is found from the message's class name, as rclpy and rosbags both name it)."""
+    first (the field is found from the message's class name, as rclpy and rosbags both name it), then calls
+    ``after()`` once (a consumer's ``ProgressReporter.flush``)."""
     def take(batch: Any) -> None:
         for item in items_of(f"micropos_msgs/msg/{type(batch).__name__.rsplit('__', 1)[-1]}", batch):
             callback(item)
+        if after is not None:
+            after()
     return take
 
 

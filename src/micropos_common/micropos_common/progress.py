@@ -6,6 +6,8 @@ consumer has taken in the plant's samples of ``step`` sends ``(consumer = node n
 ``pace_window_steps`` N > 0 does not publish step k before every consumer it has heard from has reported step
 k - N (plant_node's docstring), so a consumer that falls behind holds the plant instead of losing samples
 (keep-last 1000 queues drop what is more than a second behind). ``period_steps`` must stay well below N.
+A consumer of the batched streams (micropos_common.batches) calls ``flush()`` after each batch: the newest step it
+has taken goes out then whatever the period, so its report lags the plant by at most one batch.
 
 ``announce_when_matched(subscriptions, publishers=())``: until the consumer takes its first sample, every
 ``READY_PERIOD_S`` of wall time, report ``READY`` once each of ``subscriptions`` has matched, on the consumer's own
@@ -53,6 +55,7 @@ class ProgressReporter:
         self.consumer = consumer or node.get_name()
         self._pub = node.create_publisher(Progress, topics.PLANT_PROGRESS, qos.STREAM_QOS)
         self._sent: int | None = None
+        self._newest: int | None = None   # the newest step given to taken()
         self._ready_timer = None
         self._inputs: tuple = ()
         self._outputs: tuple = ()
@@ -84,16 +87,27 @@ class ProgressReporter:
 
     def taken(self, step: int) -> None:
         """The samples of ``step`` (and before) are taken in; report it if ``period_steps`` have passed."""
+        self._newest = step
         sent = self._sent
         if sent is None or not 0 <= step - sent < self.period_steps:
-            self._sent = step
-            msg = Progress(consumer=self.consumer, step=int(step))
-            msg.header.stamp = self._node.get_clock().now().to_msg()
-            self._pub.publish(msg)
+            self._send(step)
+
+    def flush(self) -> None:
+        """Report the newest step given to :meth:`taken` if it has not gone out yet: at the end of a batch, whose
+        steps came all at once (a paced plant held a batch short of its window would otherwise wait for a report
+        due only ``period_steps`` later, which cannot come)."""
+        if self._newest is not None and self._newest != self._sent:
+            self._send(self._newest)
+
+    def _send(self, step: int) -> None:
+        self._sent = step
+        msg = Progress(consumer=self.consumer, step=int(step))
+        msg.header.stamp = self._node.get_clock().now().to_msg()
+        self._pub.publish(msg)
 
     def withdraw(self) -> None:
         """This consumer is done: the plant stops waiting for it (until it reports a step again)."""
-        self._sent = None
+        self._sent = self._newest = None
         msg = Progress(consumer=self.consumer, step=Progress.WITHDRAW)
         msg.header.stamp = self._node.get_clock().now().to_msg()
         self._pub.publish(msg)

@@ -20,8 +20,8 @@ Two modes, by ``max_rate_hz``:
 * sampled (``max_rate_hz`` > 0, default 50): each served subscription is best effort and keeps only its latest
   message (keep-last depth 1), and the thread takes one per topic every 1/``max_rate_hz`` s. The middleware drops
   the others in C++; Python touches 50 messages a second per topic, not the 1,000 of the loop's streams. A plot
-  of the table or of the pick-up against the spindle angle (300 points per revolution at 10 rpm) is what the eye
-  needs.
+  of the table or of the pick-up against the spindle angle (300 batches of 10 samples per revolution at 10 rpm)
+  is what the eye needs.
 * every message (``max_rate_hz`` 0): subscriptions ``queue_depth`` deep, swept back to back, every message
   served. With a client watching the 1 kHz streams this costs the graph a core's worth of takes
   (bench/live.py).

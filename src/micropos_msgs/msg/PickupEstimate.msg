@@ -1,4 +1,5 @@
-# Kalman estimate of the pick-up deflection, estimator -> centring (/pickup/estimate).
+# Kalman estimate of the pick-up deflection, estimator -> centring: an item of PickupEstimateBatch on
+# /pickup/estimate.
 # State vector s = [deflection (m), rate (m/s)].
 
 std_msgs/Header header    # stamp: stamp of the raw sample used (s); frame_id: "spindle"

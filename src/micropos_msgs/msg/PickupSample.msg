@@ -1,4 +1,4 @@
-# One raw pick-up reading, plant -> estimator (/pickup/raw).
+# One raw pick-up reading, plant -> estimator: an item of PickupSampleBatch on /pickup/raw.
 
 std_msgs/Header header  # stamp: simulated time (s); frame_id: "spindle"
 uint64 step             # lock-step index k

@@ -1,4 +1,5 @@
-# The simulation's true state after step `step`, plant -> tests and recorder (/plant/truth).
+# The simulation's true state after step `step`, plant -> tests and recorder: an item of PlantTruthBatch on
+# /plant/truth.
 # Axis state vectors are [pinion angle gamma (rad), angular velocity (rad/s), armature current (A)].
 
 std_msgs/Header header          # stamp: simulated time t_k (s); frame_id: "table"

@@ -3,10 +3,10 @@
 Subscribes to ``/pickup/estimate`` (batches, :mod:`micropos_common.batches`, taken in estimate by estimate) and
 both axes' ``controller_state``; publishes ``/table/{x,y}/reference`` (each for the step ``apply_at_step``,
 ``set_point_lead_s`` after the revolution it comes from), ``/centring/status`` and ``/plant/progress``
-(micropos_msgs/Progress: the newest estimate step taken in, every ``progress_period_steps`` estimates; a plant with
-``pace_window_steps`` set does not run more than that many steps ahead of it, so the estimate's lag is bounded by
-design). A centring run is started by the ``/centring/start`` service (std_srvs/Trigger) or the
-``/centring/centre`` action (micropos_msgs/action/Centre, with feedback per cycle). The logic is the pure
+(micropos_msgs/Progress: the newest estimate step taken in, every ``progress_period_steps`` estimates and at the end
+of every batch; a plant with ``pace_window_steps`` set does not run more than that many steps ahead of it, so the
+estimate's lag is bounded by design). A centring run is started by the ``/centring/start`` service (std_srvs/Trigger)
+or the ``/centring/centre`` action (micropos_msgs/action/Centre, with feedback per cycle). The logic is the pure
 :class:`micropos_pickup.centring.CentringController`; this node only moves messages in and out.
 """
 
@@ -61,8 +61,8 @@ class CentringNode(Node):
         model_file = p.string("model_file", "", "the model the node designs from (machine.yaml format); "
                               "empty = micropos_plant/config/model.yaml", read_only=True)
         self.progress_period_steps = p.int("progress_period_steps", 10, 1, 1000,
-                                           "publish /plant/progress every this many estimate steps (the plant's "
-                                           "pace_window_steps must be larger)", read_only=True)
+                                           "publish /plant/progress every this many estimate steps, and at the "
+                                           "end of every batch of estimates", read_only=True)
         self.params = p
         try:
             self.machine = load_model(model_file or None)
@@ -121,6 +121,7 @@ class CentringNode(Node):
         """A batch of estimates (micropos_common.batches), taken in one by one in step order."""
         for msg in batch.estimates:
             self.on_estimate(msg)
+        self.progress.flush()   # at every batch's end, whatever progress_period_steps (micropos_common.batches)
 
     def on_estimate(self, msg: PickupEstimate) -> None:
         future = self.step_clock.from_the_future(msg.step)

@@ -1,13 +1,13 @@
 """pickup_estimator_node: the Kalman estimate of the pick-up deflection on the ROS graph.
 
-Subscribes to ``/pickup/raw``; publishes one ``/pickup/estimate`` batch per raw batch, with one estimate per raw
-sample (the filter of :mod:`micropos_pickup.estimator`, built on the model's pick-up arm; the batches of
-:mod:`micropos_common.batches`, filtered sample by sample in step order); over-range, NaN and
-out-of-order samples are skipped (predict only, ``valid`` false) and reported on ``/diagnostics``; so is, under
-simulated time, a sample whose step is far ahead of the node's clock (no estimate for it). It reports on
-``/plant/progress`` (micropos_msgs/Progress): READY once its raw subscription has matched the plant, then the
-newest sample taken every 10 steps, so that a paced plant neither starts before it can hear the samples nor runs
-more than its window ahead of it (one report per batch, for the newest sample of the batch).
+Subscribes to ``/pickup/raw``; publishes one ``/pickup/estimate`` batch per raw batch (none for a batch whose
+samples all get none), with one estimate per raw sample: the filter of :mod:`micropos_pickup.estimator`, built on
+the model's pick-up arm, run sample by sample in step order over the batches of :mod:`micropos_common.batches`.
+Over-range, NaN and out-of-order samples are skipped (predict only, ``valid`` false) and reported on
+``/diagnostics``; so is, under simulated time, a sample whose step is far ahead of the node's clock (no estimate
+for it). It reports on ``/plant/progress`` (micropos_msgs/Progress): READY once its raw subscription has matched
+the plant, then the newest sample taken every 10 steps and at the end of every batch that gave estimates, so that
+a paced plant neither starts before it can hear the samples nor runs more than its window ahead of it.
 """
 
 from __future__ import annotations
@@ -74,6 +74,7 @@ class EstimatorNode(Node):
         out.header, out.step = estimates[-1].header, estimates[-1].step
         self.estimate_pub.publish(out)
         self.progress.taken(out.step)
+        self.progress.flush()   # at every batch's end (micropos_common.batches, Pacing)
 
     def _estimate(self, msg: PickupSample) -> PickupEstimate | None:
         """One sample through the filter: its estimate, or None for a sample that gets none (rejected, from the

@@ -17,7 +17,8 @@ waiting ``command_timeout_s`` for its command, then running on with that axis at
 
 Lock-step protocol (``mode: lock-step``, the default): after ``/plant/start`` the plant publishes everything
 for step k (/clock t_k first, on every ``clock_period_steps``-th step and on the first: the nodes' clocks need
-no finer grain, as every message carries its step and stamp), waits until both axes' commands carrying step
+no finer grain, as every message carries its step and stamp; the pick-up sample and the truth of step k join
+their batch, which goes out when step k ends it), waits until both axes' commands carrying step
 index k have arrived, integrates [t_k, t_k+1) and publishes step k+1. A command with another step index is
 dropped and counted. Missing-command policy: if a step's commands have not all arrived within
 ``command_timeout_s`` of wall time (changeable at run time), the missing axes get 0 V for that step, the plant
@@ -32,7 +33,8 @@ does not publish step k before every consumer it has heard from on ``/plant/prog
 the centring node, a job collecting the streams, a test) has reported step k - N or later. They are not in the
 handshake, and on a busy machine they used to fall seconds behind (the centring then paused, "no pick-up
 estimate"; a job's keep-last queues dropped samples): with the window no consumer falls more than N steps plus
-its reporting period behind, by design. The consumers named in ``pace_consumers`` (the graph names the estimator
+its reporting period and a batch behind, by design (the window must be at least ``batch_steps`` + 10,
+:mod:`micropos_common.batches`, Pacing). The consumers named in ``pace_consumers`` (the graph names the estimator
 and the centring) are waited for from the first step of a run, as if they had reported the run's first step; any
 other consumer from its first report on. Before a run's first step the plant also waits (at most
 ``READERS_WAIT_S``) until each named consumer has said READY, its inputs matched on its own side: that its own

@@ -207,12 +207,12 @@ def run_centring(req: CentringRequest, run_dir: Path, bag_dir: Path | None = Non
         node.create_subscription(Clock, topics.CLOCK, lambda m: plant_step.__setitem__(
             0, round((m.clock.sec + 1e-9 * m.clock.nanosec) / 1e-3)), qos.CLOCK_QOS)
         streams = [] if from_bag else [
-            node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(collected(s.on_truth)),
-                                     qos.STREAM_QOS),
-            node.create_subscription(PickupSampleBatch, topics.PICKUP_RAW, per_item(collected(s.on_raw)),
-                                     qos.STREAM_QOS),
-            node.create_subscription(PickupEstimateBatch, topics.PICKUP_ESTIMATE, per_item(collected(s.on_est)),
-                                     qos.STREAM_QOS)]
+            node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH,
+                                     per_item(collected(s.on_truth), reporter.flush), qos.STREAM_QOS),
+            node.create_subscription(PickupSampleBatch, topics.PICKUP_RAW,
+                                     per_item(collected(s.on_raw), reporter.flush), qos.STREAM_QOS),
+            node.create_subscription(PickupEstimateBatch, topics.PICKUP_ESTIMATE,
+                                     per_item(collected(s.on_est), reporter.flush), qos.STREAM_QOS)]
         client = node.create_client(Trigger, topics.CENTRE_SERVICE)
         if not job.spin_until(client.service_is_ready, 20.0):
             raise JobError("the centring node's start service did not appear")

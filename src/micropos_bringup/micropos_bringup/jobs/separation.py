@@ -416,8 +416,9 @@ def _measure(job, collector: _Collector, req: SeparationRequest, where: str, cou
     node = job.node
     kind, topic = ((PickupEstimateBatch, topics.PICKUP_ESTIMATE) if req.signal == "estimate"
                    else (PickupSampleBatch, topics.PICKUP_RAW))
-    subs = [node.create_subscription(kind, topic, per_item(collector.on_signal), qos.STREAM_QOS),
-            node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(collector.on_truth),
+    flush = collector.reporter.flush if collector.reporter is not None else None   # at every batch's end
+    subs = [node.create_subscription(kind, topic, per_item(collector.on_signal, flush), qos.STREAM_QOS),
+            node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(collector.on_truth, flush),
                                      qos.STREAM_QOS)]
     why = ""
     try:

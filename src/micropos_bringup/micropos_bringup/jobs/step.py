@@ -98,7 +98,8 @@ def run_step(req: StepRequest, run_dir: Path, bag_dir: Path | None = None, progr
             truth.append(msg)
             reporter.taken(msg.step)
 
-        truth_sub = node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(on_truth), qos.STREAM_QOS)
+        truth_sub = node.create_subscription(PlantTruthBatch, topics.PLANT_TRUTH, per_item(on_truth, reporter.flush),
+                                             qos.STREAM_QOS)
         node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, on_diagnostics, qos.DIAGNOSTICS_QOS)
         for a in topics.AXES:
             node.create_subscription(ControllerState, topics.controller_state_topic(a), states[a].append,
