@@ -60,10 +60,10 @@ def test_node_exits_zero_on_sigterm(ros, launch_node):
 
 
 @pytest.mark.parametrize("args", [("batch_steps:=26",), ("pace_window_steps:=15", "batch_steps:=10")],
-                         ids=["beyond-range", "wider-than-half-the-pace-window"])
+                         ids=["beyond-range", "window-under-a-batch-and-a-reporting-period"])
 def test_plant_refuses_a_batch_its_pace_window_cannot_hold(launch_node, args):
-    """A consumer reports the newest step of its last whole batch: a pace window under two batches could hold
-    the plant for a report that cannot come."""
+    """A consumer reports the newest step of its last whole batch, or every 10 steps: a pace window under a batch
+    plus 10 steps could hold the plant for a report that cannot come (micropos_common.batches, Pacing)."""
     proc = launch_node("micropos_plant", "plant_node", *[a for arg in args for a in ("-p", arg)])
     status = proc.proc.wait(timeout=20)
     out = proc.output()
