@@ -47,6 +47,11 @@ def test_zoh_matches_solve_ivp_with_held_input_and_force(axis):
         ref = sol.y[:, -1]
         got = model.step(x0, u, f)
         np.testing.assert_allclose(got, ref, rtol=1e-7, atol=1e-10)
+        # the loop's float form (the observer's) is the same step
+        floats = model.step_floats(x0.tolist(), u, f)
+        assert all(type(v) is float for v in floats)
+        np.testing.assert_allclose(floats, ref, rtol=1e-7, atol=1e-10)
+        assert model.velocity_next(x0.tolist(), u, f) == floats[1]
 
 
 def test_zoh_matches_scipy_cont2discrete(axis):

@@ -26,11 +26,25 @@ class StepClock:
         self._clock = node.get_clock()
         self._period_s = float(sample_period_s)
         self.future_steps = int(future_steps)
+        # The controllers read this clock on every 1 ms step, before their command: rclpy's Clock.now() builds a
+        # Time object around the reading (10 us at the median and 35 us at the 99th percentile here, in a process
+        # that sleeps between steps, against 3.5 and 16 us for the reading alone). The clock's handle gives the
+        # reading and the sim-time flag under the same lock Clock.now() and ros_time_is_active take.
+        handle = getattr(self._clock, "handle", None)
+        self._handle = handle if all(hasattr(handle, a) for a in ("get_now", "get_ros_time_override_is_enabled")) \
+            else None
 
     def now(self) -> int | None:
-        if not getattr(self._clock, "ros_time_is_active", False):
-            return None
-        return round(self._clock.now().nanoseconds * 1e-9 / self._period_s)
+        handle = self._handle
+        if handle is None:
+            if not getattr(self._clock, "ros_time_is_active", False):
+                return None
+            return round(self._clock.now().nanoseconds * 1e-9 / self._period_s)
+        with handle:
+            if not handle.get_ros_time_override_is_enabled():
+                return None
+            nanoseconds = handle.get_now().nanoseconds
+        return round(nanoseconds * 1e-9 / self._period_s)
 
     def from_the_future(self, step: int, now: int | None = None) -> str:
         now = self.now() if now is None else now

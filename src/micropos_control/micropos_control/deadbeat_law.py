@@ -67,6 +67,7 @@ from __future__ import annotations
 
 import math
 from collections import deque
+from operator import mul
 
 import numpy as np
 
@@ -168,7 +169,8 @@ class DeadbeatLaw(AxisController):
         self._capture_powers = [np.linalg.matrix_power(a_cl, j) for j in range(self.model.order)]
         self._capture_gain = np.vstack([self.k @ p for p in self._capture_powers]
                                        + [(a_cl @ p)[1] for p in self._capture_powers])     # (6, 3)
-        self._capture_offsets: dict[tuple[float, float, float], np.ndarray] = {}
+        self._capture_rows = tuple(tuple(row) for row in self._capture_gain.tolist())   # the loop's floats
+        self._capture_offsets: dict[tuple[float, float, float], tuple[float, ...]] = {}
         for d in (1.0, -1.0):
             # filled now, not in the first step of a move (the same values _targets gives, gamma* aside)
             if self.friction_compensation:
@@ -226,20 +228,24 @@ class DeadbeatLaw(AxisController):
         return np.array([g_ref, 0.0, 0.0]), 0.0, 0.0
 
     def _deadbeat_sequence(self, x: np.ndarray, x_ss: np.ndarray, u_ss: float,
-                           f: float) -> tuple[np.ndarray, np.ndarray]:
-        """Predicted inputs (3,) and velocities (3,) of the deadbeat law from x under the force f.
+                           f: float) -> tuple[list[float], list[float]]:
+        """Predicted inputs (3 floats) and velocities (3 floats) of the deadbeat law from x under the force f.
 
         Closed form with the closed-loop matrix ``Acl = Ad - Bd K`` (its powers precomputed at construction):
         with ``z = x - x_ss`` and the model's residual at the target ``r0 = Ad x_ss + Bd u_ss + Ed f - x_ss`` (zero
         up to rounding: ``x_ss`` is the equilibrium of ``u_ss`` and ``f``; it does not depend on gamma* since
         ``Ad e1 = e1``), ``u[j] = u_ss - K Acl^j z - K sum_{m<j} Acl^m r0`` and
-        ``omega[j+1] = (Acl^(j+1) z)_1 + (sum_{m<=j} Acl^m r0)_1``: one (6, 3) product a step.
+        ``omega[j+1] = (Acl^(j+1) z)_1 + (sum_{m<=j} Acl^m r0)_1``: one (6, 3) product a step, taken on Python
+        floats (18 products: a numpy call would cost more than the arithmetic).
         """
-        v = self._capture_gain @ (x - x_ss) + self._capture_offset(x_ss, u_ss, f)
-        return u_ss - v[:3], v[3:]
+        z = [a - b for a, b in zip(x.tolist(), x_ss.tolist(), strict=True)]
+        offset = self._capture_offset(x_ss, u_ss, f)
+        v = [sum(map(mul, row, z)) + o for row, o in zip(self._capture_rows, offset, strict=True)]
+        return [u_ss - w for w in v[:3]], v[3:]
 
-    def _capture_offset(self, x_ss: np.ndarray, u_ss: float, f: float) -> np.ndarray:
-        """The (6,) affine part of :meth:`_deadbeat_sequence` for this (u_ss, f, i_ss) (cached: two directions)."""
+    def _capture_offset(self, x_ss: np.ndarray, u_ss: float, f: float) -> tuple[float, ...]:
+        """The affine part (6 floats) of :meth:`_deadbeat_sequence` for this (u_ss, f, i_ss) (cached: two
+        directions)."""
         key = (u_ss, f, float(x_ss[2]))
         off = self._capture_offsets.get(key)
         if off is None:
@@ -250,7 +256,7 @@ class DeadbeatLaw(AxisController):
                 rows_u.append(float(self.k @ acc))
                 acc = self._capture_powers[j] @ r0 + acc
                 rows_w.append(float(acc[1]))
-            off = np.array(rows_u + rows_w)
+            off = tuple(rows_u + rows_w)
             if len(self._capture_offsets) < 16:
                 self._capture_offsets[key] = off
         return off
@@ -259,10 +265,9 @@ class DeadbeatLaw(AxisController):
                       om_eps: float) -> tuple[bool, float]:
         """Whether the deadbeat sequence from x keeps every input within U and never reverses the velocity (the
         linear region); and its first input (V)."""
-        us, oms = self._deadbeat_sequence(x, x_ss, u_ss, f)
+        inputs, oms = self._deadbeat_sequence(x, x_ss, u_ss, f)
         u_sat = self.saturation_v
-        inputs = us.tolist()
-        fits = all(-u_sat <= u <= u_sat for u in inputs) and all(d * om >= -om_eps for om in oms.tolist())
+        fits = all(-u_sat <= u <= u_sat for u in inputs) and all(d * om >= -om_eps for om in oms)
         return fits, inputs[0]
 
     @property
@@ -374,7 +379,7 @@ class DeadbeatLaw(AxisController):
         while len(tail) < self.open_loop_steps:
             if self._capture_fits(x, x_ss, u_ss, f, d, om_eps)[0]:
                 us, _ = self._deadbeat_sequence(x, x_ss, u_ss, f)
-                return np.array(tail + [float(u) for u in us])
+                return np.array(tail + us)
             plan = self.approach.step(x, d, x_ss, f, (-u_sat, u_sat), 0.0, True)
             if plan is None:
                 return None

@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import cached_property
+from operator import mul
 
 import numpy as np
 import scipy.linalg
@@ -78,6 +79,26 @@ class DiscreteAxisModel:
         """One period: ``Ad x + Bd u + Ed f`` for a state (3,); returns (3,)."""
         b, e = self._input_columns
         return self.ad @ np.asarray(x, dtype=float) + b * u + e * f
+
+    @cached_property
+    def _rows(self) -> tuple[tuple[tuple[float, ...], float, float], ...]:
+        """Per state i: (row i of Ad, Bd[i, 0], Ed[i, 0]) as Python floats, for :meth:`step_floats` (computed once)."""
+        return tuple((tuple(a), b, e) for a, b, e in zip(self.ad.tolist(), self.bd[:, 0].tolist(),
+                                                          self.ed[:, 0].tolist(), strict=True))
+
+    def step_floats(self, x: list[float], u: float, f: float = 0.0) -> list[float]:
+        """:meth:`step` on a state given as n Python floats, returning n floats: the form of the 1 ms loop.
+
+        The same products and sums in float arithmetic without numpy's per-call cost (a few microseconds per
+        call, three to four times the arithmetic at n = 3, and more when the loop runs with cold caches):
+        ``x+_i = sum_j Ad_ij x_j + Bd_i u + Ed_i f``, each sum taken left to right.
+        """
+        return [sum(map(mul, a, x)) + b * u + e * f for a, b, e in self._rows]
+
+    def velocity_next(self, x: list[float], u: float, f: float = 0.0) -> float:
+        """Component 1 (omega, rad/s) of :meth:`step_floats` alone."""
+        a, b, e = self._rows[1]
+        return sum(map(mul, a, x)) + b * u + e * f
 
     def transfer_zeros(self) -> np.ndarray:
         """Zeros of the transfer function u -> gamma: roots of the numerator of ``C (zI - Ad)^-1 Bd``.

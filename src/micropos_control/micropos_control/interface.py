@@ -254,7 +254,7 @@ class AxisController(ABC):
             return 0.0
         m = self.model
         omega = float(x_hat[1])
-        omega_free = float(m.ad[1] @ x_hat + m.bd[1, 0] * u_applied)
+        omega_free = m.velocity_next(x_hat.tolist(), u_applied)
         drive = self.friction.drive_force(u_applied, omega)
         return self.friction.step_force(omega, omega_free, float(m.ed[1, 0]), drive,
                                         self.velocity_threshold_m_s / m.pinion_radius_m)

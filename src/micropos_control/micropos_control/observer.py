@@ -29,6 +29,7 @@ u[k], f[k]; :func:`estimate_noise_std` gives the steady-state spread of the esti
 from __future__ import annotations
 
 import math
+from operator import mul
 
 import numpy as np
 import scipy.linalg
@@ -70,14 +71,17 @@ class LinearObserver:
         self.model = model
         self.form = form
         self.gain = gain.copy()
-        self._x = np.zeros(model.order)   # current: x-[k] (before correct) / x^[k|k] (after); prediction: x^[k]
+        # the loop's arithmetic is on Python floats (DiscreteAxisModel.step_floats: no numpy call per step)
+        self._gain = tuple(self.gain.tolist())
+        self._c = tuple(model.c[0].tolist())
+        self._x = [0.0] * model.order   # current: x-[k] (before correct) / x^[k|k] (after); prediction: x^[k]
         self._innovation = 0.0
         self._initialised = False
         self._corrected = False
 
     def reset(self) -> None:
         """Forget the estimate; the next :meth:`correct` starts from rest at the measurement."""
-        self._x = np.zeros(self.model.order)
+        self._x = [0.0] * self.model.order
         self._innovation = 0.0
         self._initialised = False
         self._corrected = False
@@ -87,7 +91,7 @@ class LinearObserver:
         x0 = np.asarray(x0, dtype=float).reshape(-1)
         if x0.shape != (self.model.order,) or not np.all(np.isfinite(x0)):
             raise ValueError(f"observer: initial state must be {self.model.order} finite numbers, got {x0!r}")
-        self._x = x0.copy()
+        self._x = x0.tolist()
         self._initialised = True
         self._corrected = False
 
@@ -98,7 +102,7 @@ class LinearObserver:
     @property
     def estimate(self) -> np.ndarray:
         """The estimate used for control at the current step (3,): x^[k|k] (current) or x^[k|k-1] (prediction)."""
-        return self._x.copy()
+        return np.array(self._x)
 
     @property
     def innovation(self) -> float:
@@ -111,15 +115,15 @@ class LinearObserver:
             raise ValueError(f"observer: measurement must be a finite number, got {y!r}")
         if self._corrected:
             raise RuntimeError("observer: correct() called twice without predict()")
+        y = float(y)
         if not self._initialised:
-            self._x = np.zeros(self.model.order)
-            self._x[0] = float(y)
+            self._x = [y] + [0.0] * (self.model.order - 1)
             self._initialised = True
-        self._innovation = float(y) - float(self.model.c[0] @ self._x)
+        self._innovation = innovation = y - sum(map(mul, self._c, self._x))
         if self.form == "current":
-            self._x = self._x + self.gain * self._innovation
+            self._x = [x + g * innovation for x, g in zip(self._x, self._gain, strict=True)]
         self._corrected = True
-        return self._x.copy()
+        return np.array(self._x)
 
     def predict(self, u: float, f: float = 0.0) -> np.ndarray:
         """Advance over the period with the applied voltage ``u`` (V) and known force ``f`` (N); returns x-[k+1]."""
@@ -128,12 +132,13 @@ class LinearObserver:
                 raise ValueError(f"observer: {name} must be a finite number, got {v!r}")
         if not self._corrected:
             raise RuntimeError("observer: predict() called before correct()")
-        x_next = self.model.step(self._x, float(u), float(f))
+        x_next = self.model.step_floats(self._x, float(u), float(f))
         if self.form == "prediction":
-            x_next = x_next + self.gain * self._innovation
+            innovation = self._innovation
+            x_next = [x + g * innovation for x, g in zip(x_next, self._gain, strict=True)]
         self._x = x_next
         self._corrected = False
-        return self._x.copy()
+        return np.array(x_next)
 
 
 class DeadbeatObserver(LinearObserver):
