@@ -341,7 +341,8 @@ def run_replay_cmd(args) -> int:
 
 
 SEPARATION_KEYS = ("orientations", "part_form_residual_m", "part_goal_m", "spindle_error_residual_m", "spindle_goal_m",
-                   "part_ront_m", "spindle_error_ront_m", "unseparated_ront_m", "sim_time_s", "wall_time_s")
+                   "part_ront_m", "spindle_error_ront_m", "unseparated_ront_m", "sim_time_s", "wall_time_s",
+                   "real_time_factor")
 
 
 def run_separation_cmd(args) -> int:

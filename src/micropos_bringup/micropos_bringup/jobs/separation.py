@@ -265,7 +265,10 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
                    live=None) -> dict:
     """Run the separation on the graph (plant, controllers, estimator, centring; recorder with ``bag_dir``).
 
-    Returns the summary (the :func:`evaluate` report, per-orientation records, plots, times). Raises
+    Returns the summary (the :func:`evaluate` report, per-orientation records, plots, times: ``sim_time_s`` the
+    plant's simulated time at the end of the last revolution, ``job_time_s`` the job's wall time with the graph's
+    start-up and stop, ``real_time_factor`` the simulated time over the wall time from the plant's start to that
+    revolution's end). Raises
     :class:`~micropos_bringup.jobs.graph_job.JobError` when a centring fails or a revolution cannot be measured.
     """
     from std_srvs.srv import Trigger
@@ -316,6 +319,7 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
                 raise JobError(f"{what} service did not appear")
         _hold_table(job, model, AxisReference, topics, qos)
         job.start_plant(0)
+        run_from = time.monotonic()
         for n, psi_n in enumerate(psi):
             where = f"orientation {n + 1}/{req.orientations} ({math.degrees(psi_n):g} deg)"
             _set_pose(job, pose, SetPartPose, req.placement_offset_m, float(psi_n))
@@ -352,6 +356,7 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
             say(f"{where}: centred in {final.cycle} cycle(s) at {final.eccentricity * 1e6:.3f} um, one revolution "
                 f"measured ({record['samples']} samples; true eccentricity {record['true_eccentricity_m'] * 1e6:.3f} "
                 f"um)")
+        run_wall_s = time.monotonic() - run_from
     report, result, truth = evaluate(np.array(profiles), psi, params, req.machine_kind)
     summary = dict(report)
     summary.update({
@@ -359,6 +364,7 @@ def run_separation(req: SeparationRequest, run_dir: Path, bag_dir: Path | None =
         "interpolated linearly onto the M angles; pick-up response divided out per harmonic",
         "rpm": float(req.rpm), "seed": int(req.seed), "machine_kind": req.machine_kind,
         "per_orientation": records, "sim_time_s": float(last_stamp), "job_time_s": time.monotonic() - t0,
+        "real_time_factor": float(last_stamp) / run_wall_s,
     })
     summary.update(files.summary())
     summary["files"] = [str(p) for p in write_profiles(run_dir, np.array(profiles), result, truth, model)]
