@@ -214,6 +214,30 @@ def test_a_job_interrupted_at_any_moment_leaves_no_process_behind(tmp_path, sig,
 
 
 
+def test_ctrl_c_at_any_instant_of_the_cli_start_gives_no_traceback(tmp_path):
+    """SIGINT to ``./micropos`` from its first instant on: while bash sources the environment, while the interpreter
+    starts (site packages importing) and while the CLI imports its commands (``--help``: it imports them all).
+
+    Every instant of a grid over the first half second (the interpreter's own start lies in it on this machine,
+    loaded or not), each trial a child subreaper: the command exits by the signal (-2), says "interrupted" (130), or
+    finishes (0, a Ctrl-C lost during the interpreter's start), never with a traceback; nothing is left behind.
+    """
+    import json
+
+    micropos = HERE.parent / "micropos"
+    bad = []
+    for i in range(11):
+        when = f"{0.05 * i:.2f}"
+        cmd = [sys.executable, str(HERE / "helpers" / "subreaper.py"), "INT", when, "--", str(micropos), "--help"]
+        out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
+        report = json.loads(out.stdout.strip().splitlines()[-1])
+        if (report["left"] or report["status"] not in (0, 130, -2)
+                or "Traceback" in report["stderr"] or "KeyboardInterrupt" in report["stderr"]):
+            bad.append(f"SIGINT at {when} s: exit {report['status']}, left {report['left']}\n"
+                       f"{report['stderr'][-600:]}")
+    assert not bad, "\n\n".join(bad)
+
+
 _STUCK_IN_SHUTDOWN = """
 import signal, time
 from micropos_common.lifeline import release_stop_signals, watch

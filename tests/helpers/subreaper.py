@@ -25,6 +25,19 @@ import psutil
 PR_SET_CHILD_SUBREAPER = 36
 
 
+def alive_descendants(me: psutil.Process) -> dict[int, dict]:
+    """{pid: {pid, cmdline}} of the descendants not yet exited (zombies count as gone; so does one that exits while
+    it is looked at)."""
+    out = {}
+    for c in me.children(recursive=True):
+        try:
+            if c.status() != psutil.STATUS_ZOMBIE:
+                out[c.pid] = {"pid": c.pid, "cmdline": " ".join(c.cmdline())}
+        except psutil.NoSuchProcess:
+            pass
+    return out
+
+
 def main() -> int:
     sig = getattr(signal, f"SIG{sys.argv[1]}")
     when = sys.argv[2]
@@ -55,17 +68,19 @@ def main() -> int:
     me = psutil.Process()
     deadline = exited + 10.0
     while time.monotonic() < deadline:
-        left = [c for c in me.children(recursive=True) if c.status() != psutil.STATUS_ZOMBIE]
+        left = alive_descendants(me)
         if not left:
             break
         time.sleep(0.05)
     gone_after = time.monotonic() - exited
-    left = [c for c in me.children(recursive=True) if c.status() != psutil.STATUS_ZOMBIE]
-    report = {"status": status, "gone_after_s": gone_after,
-              "left": [{"pid": c.pid, "cmdline": " ".join(c.cmdline())} for c in left],
+    left = alive_descendants(me)
+    report = {"status": status, "gone_after_s": gone_after, "left": list(left.values()),
               "saw_line": seen.is_set(), "stderr": "".join(lines)}
-    for c in left:
-        c.kill()
+    for pid in left:
+        try:
+            psutil.Process(pid).kill()
+        except psutil.NoSuchProcess:
+            pass
     print(json.dumps(report), flush=True)
     return 0
 

@@ -9,7 +9,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import re
+import signal
 import sys
 
 # Sub-command modules, in the order --help lists them.
@@ -50,8 +52,19 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: set by the ./micropos wrapper, which starts the interpreter with SIGINT ignored (see the wrapper)
+RESTORE_SIGINT_ENV = "MICROPOS_RESTORE_SIGINT"
+
+
+def _restore_sigint() -> None:
+    """Ctrl-C raises KeyboardInterrupt again, if the wrapper ignored it for the interpreter's start only."""
+    if os.environ.pop(RESTORE_SIGINT_ENV, None) == "1" and signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+
+
 def main(argv: list[str] | None = None) -> int:
     try:
+        _restore_sigint()          # inside the try: a Ctrl-C from here on is "interrupted", exit 130
         parser = build_parser()   # imports every sub-command: a second or more, Ctrl-C may come here too
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):
