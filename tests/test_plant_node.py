@@ -82,6 +82,36 @@ def test_samples_and_truth_go_out_in_batches_cut_by_step_every_step_once_in_orde
     assert np.array_equal(batched, reference[batched[:, 0].astype(int)])
 
 
+def test_an_unbounded_run_stopped_mid_batch_still_sends_the_samples_and_truth_of_every_step_out(ros, launch_node):
+    """A run without an end, the plant stopped (SIGINT) at whatever step it has reached: every step whose feedback
+    went out is in the raw and truth batches, the last partial batch too, once and in order."""
+    from micropos_common import qos, topics
+    from micropos_common.batches import per_item
+    from micropos_msgs.msg import AxisFeedback, PickupSampleBatch
+
+    plant = launch_node("micropos_plant", "plant_node", "-p", "batch_steps:=25")
+    driver = LockStepDriver(ros)
+    raw: list = []
+    fed: list[int] = []
+    sub = driver.node.create_subscription(PickupSampleBatch, topics.PICKUP_RAW, per_item(raw.append),
+                                          qos.STREAM_QOS)
+    driver.node.create_subscription(AxisFeedback, topics.feedback_topic("x"), lambda m: fed.append(m.step),
+                                    qos.STREAM_QOS)
+    assert ros.spin_until(lambda: sub.get_publisher_count() > 0, 20.0)
+    driver.wait_matched()                       # on every side, as a run needs
+    future = driver.start_client.call_async(driver.StartRun.Request(steps=0, truth_readers=1))   # without an end
+    assert ros.spin_until(future.done, 10.0) and future.result().accepted, future.result()
+    assert ros.spin_until(lambda: len(fed) > 0 and fed[-1] >= 160, 30.0), fed[-3:]
+    assert plant.stop() == 0, plant.output()
+
+    def drained() -> bool:   # every message the plant sent before its end is in (its partial batch included)
+        return bool(raw and fed and driver.truth) and raw[-1].step == fed[-1] == driver.truth[-1].step
+
+    assert ros.spin_until(drained, 10.0), (raw[-1].step if raw else None, fed[-1], driver.truth[-1].step)
+    assert [m.step for m in raw] == list(range(fed[-1] + 1))
+    assert [t.step for t in driver.truth] == list(range(fed[-1] + 1))
+
+
 def test_bad_commands_are_dropped_or_zeroed_and_reported(ros, launch_node):
     plant = launch_node("micropos_plant", "plant_node", "-p", "command_timeout_s:=0.3")
     # x skips its command at step 20 (the plant must time out and hold 0 V), y sends one command with a wrong

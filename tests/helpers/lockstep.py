@@ -64,17 +64,7 @@ class LockStepDriver:
         self.cmd_pubs[i].publish(cmd)
 
     def run(self, steps: int, timeout_s: float = 60.0) -> list:
-        assert self.ros.spin_until(self.start_client.service_is_ready, 20.0)
-        assert self.ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in self.cmd_pubs), 20.0)
-        # the truth of step 0 goes out with the start: this reader must have matched the plant's writer (seen: a
-        # freshly started plant's step 0 lost under load, the table then one row short)
-        assert self.ros.spin_until(lambda: self.truth_sub.get_publisher_count() > 0, 20.0), "no truth publisher"
-        # and its own feedback readers must have matched the plant's writer on this side (the READY condition): a
-        # reader matched late loses step 0 for good
-        from micropos_common.progress import matched_on_this_side
-
-        assert self.ros.spin_until(lambda: matched_on_this_side(self.node, self.feedback_subs), 20.0), \
-            "feedback readers not matched"
+        self.wait_matched()
         before = len(self.truth)
         # and the plant's writer must have matched it (matching happens on each side apart: seen, the unpaced run
         # of test_the_pace_window_... one row short, step 0 sent before the plant had matched this reader)
@@ -88,6 +78,20 @@ class LockStepDriver:
         assert self.ros.spin_until(lambda: self.truth and self.truth[-1].step >= steps, timeout_s), \
             f"got {len(self.truth)} truth messages"
         return self.truth
+
+    def wait_matched(self) -> None:
+        """Until the plant's start service is up and this driver's readers and writers have matched the plant's."""
+        assert self.ros.spin_until(self.start_client.service_is_ready, 20.0)
+        assert self.ros.spin_until(lambda: all(p.get_subscription_count() > 0 for p in self.cmd_pubs), 20.0)
+        # the truth of step 0 goes out with the start: this reader must have matched the plant's writer (seen: a
+        # freshly started plant's step 0 lost under load, the table then one row short)
+        assert self.ros.spin_until(lambda: self.truth_sub.get_publisher_count() > 0, 20.0), "no truth publisher"
+        # and its own feedback readers must have matched the plant's writer on this side (the READY condition): a
+        # reader matched late loses step 0 for good
+        from micropos_common.progress import matched_on_this_side
+
+        assert self.ros.spin_until(lambda: matched_on_this_side(self.node, self.feedback_subs), 20.0), \
+            "feedback readers not matched"
 
     def statuses(self) -> dict[str, str]:
         out = {}

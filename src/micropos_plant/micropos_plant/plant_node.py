@@ -60,6 +60,7 @@ from dataclasses import replace
 
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
+from rclpy.duration import Duration
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 
@@ -88,6 +89,9 @@ streams has matched the plant's writer: DDS matching can lag the graph under loa
 misses step 0 (seen: a test's /plant/truth one row short); and until each consumer named in pace_consumers has
 said READY. It is a wait on a condition, over at once on a calm machine; 2 s was too short on a loaded one (a
 centring's inputs not READY after 2 s in one CI-like run, which then lost its first samples and stalled)."""
+CLOSE_ACK_S = 1.0
+"""At the plant's stop, how long it waits for its readers to acknowledge the last partial batch (a condition: over at
+once when they have it)."""
 POSE_PARAMS = ("part_offset_x_m", "part_offset_y_m", "part_orientation_rad")
 
 
@@ -498,6 +502,16 @@ class PlantNode(Node):
             self.truth_batch.append(self._truth(s))
         if batches.batch_is_due(s.step, self.batch_steps):
             self.flush_batches()
+
+    def close(self) -> None:
+        """At the node's stop (micropos_common.lifecycle, before the node is destroyed): the samples and truth of the
+        steps already out go too, an unbounded run's last partial batch; the stop waits up to CLOSE_ACK_S for the
+        readers to acknowledge them (the recorder is stopped after the plant and takes them in)."""
+        if not (self.raw_batch or self.truth_batch):
+            return
+        self.flush_batches()
+        for pub in (self.raw_pub, self.truth_pub):
+            pub.wait_for_all_acked(Duration(seconds=CLOSE_ACK_S))
 
     def flush_batches(self) -> None:
         """Send the samples and truth collected since the last batch (micropos_common.batches), if any."""
