@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import time
 
 import numpy as np
@@ -103,13 +104,16 @@ def test_an_unbounded_run_stopped_mid_batch_still_sends_the_samples_and_truth_of
     assert ros.spin_until(future.done, 10.0) and future.result().accepted, future.result()
     assert ros.spin_until(lambda: len(fed) > 0 and fed[-1] >= 160, 30.0), fed[-3:]
     assert plant.stop() == 0, plant.output()
+    said = re.search(r"stopped at step (\d+)", plant.output())
+    assert said, plant.output()
+    last = int(said.group(1))     # the step whose feedback went out last, by the plant's word: checked below
 
     def drained() -> bool:   # every message the plant sent before its end is in (its partial batch included)
-        return bool(raw and fed and driver.truth) and raw[-1].step == fed[-1] == driver.truth[-1].step
+        return bool(raw and fed and driver.truth) and raw[-1].step == fed[-1] == driver.truth[-1].step == last
 
-    assert ros.spin_until(drained, 10.0), (raw[-1].step if raw else None, fed[-1], driver.truth[-1].step)
-    assert [m.step for m in raw] == list(range(fed[-1] + 1))
-    assert [t.step for t in driver.truth] == list(range(fed[-1] + 1))
+    assert ros.spin_until(drained, 10.0), (raw[-1].step if raw else None, fed[-1], driver.truth[-1].step, last)
+    assert [m.step for m in raw] == list(range(last + 1))
+    assert [t.step for t in driver.truth] == list(range(last + 1))
 
 
 def test_bad_commands_are_dropped_or_zeroed_and_reported(ros, launch_node):

@@ -208,14 +208,16 @@ def test_a_job_interrupted_at_any_moment_leaves_no_process_behind(tmp_path, sig,
     if when.startswith("line:"):
         assert report["saw_line"], report
     if sig == "INT":
-        assert "Traceback" not in report["stderr"] and "KeyboardInterrupt" not in report["stderr"], report
+        assert "Traceback" not in report["stderr"] and "KeyboardInterrupt" not in report["stderr"], \
+            f"exit {report['status']}:\n{report['stderr']}"
     if (tmp_path / "run" / "logs").exists():
         _assert_clean_logs(tmp_path / "run" / "logs")
 
 
 
 def test_ctrl_c_at_any_instant_of_the_cli_start_gives_no_traceback(tmp_path):
-    """SIGINT to ``./micropos`` from its first instant on: while bash sources the environment, while the interpreter
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) to ``./micropos`` from its first instant on:
+    while bash sources the environment (colcon's setup runs an interpreter of its own), while the interpreter
     starts (site packages importing) and while the CLI imports its commands (``--help``: it imports them all).
 
     Every instant of a grid over the first half second (the interpreter's own start lies in it on this machine,
@@ -228,7 +230,8 @@ def test_ctrl_c_at_any_instant_of_the_cli_start_gives_no_traceback(tmp_path):
     bad = []
     for i in range(11):
         when = f"{0.05 * i:.2f}"
-        cmd = [sys.executable, str(HERE / "helpers" / "subreaper.py"), "INT", when, "--", str(micropos), "--help"]
+        cmd = [sys.executable, str(HERE / "helpers" / "subreaper.py"), "group:INT", when, "--", str(micropos),
+               "--help"]
         out = subprocess.run(cmd, check=True, capture_output=True, text=True, timeout=120, stdin=subprocess.DEVNULL)
         report = json.loads(out.stdout.strip().splitlines()[-1])
         if (report["left"] or report["status"] not in (0, 130, -2)
@@ -236,6 +239,30 @@ def test_ctrl_c_at_any_instant_of_the_cli_start_gives_no_traceback(tmp_path):
             bad.append(f"SIGINT at {when} s: exit {report['status']}, left {report['left']}\n"
                        f"{report['stderr'][-600:]}")
     assert not bad, "\n\n".join(bad)
+
+
+def test_an_error_raised_by_a_ctrl_c_counts_as_the_ctrl_c(monkeypatch, capsys):
+    """A Ctrl-C inside a compiled module's import comes out as pybind11's "ImportError: initialization failed", raised
+    while the KeyboardInterrupt was handled (seen once in ~30 runs of the INT-0.5 trial above): the CLI says
+    "interrupted" and exits 130. An error without an interrupt behind it is not taken for one."""
+    from micropos_bringup.cli import main as cli
+
+    def interrupted_import():
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt:
+            raise ImportError("initialization failed")  # noqa: B904 - as the extension's init raises it
+
+    monkeypatch.setattr(cli, "build_parser", interrupted_import)
+    assert cli.main(["--help"]) == 130
+    assert capsys.readouterr().err == "micropos: interrupted\n"
+
+    def broken_import():
+        raise ImportError("no module named nothing")
+
+    monkeypatch.setattr(cli, "build_parser", broken_import)
+    with pytest.raises(ImportError, match="no module named nothing"):
+        cli.main(["--help"])
 
 
 _STUCK_IN_SHUTDOWN = """

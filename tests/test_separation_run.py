@@ -147,8 +147,10 @@ def test_separation_through_the_running_graph(tmp_path):
         assert rec["samples"] >= 990
     for key in ("part_ront_m", "spindle_error_ront_m"):
         assert summary[key] > 0
-    # the real-time factor's wall time is the run's, inside the job's (start-up and stop around it)
+    # the real-time factor's wall time is the run's, inside the job's (start-up and stop around it), and this graph
+    # runs between a twentieth of real time and twenty times it on any machine it runs on (seconds, not ms)
     assert 0 < summary["sim_time_s"] / summary["real_time_factor"] < summary["job_time_s"]
+    assert 0.05 < summary["real_time_factor"] < 20.0
     for path in summary["plots"] + summary["files"]:
         assert (tmp_path / "run" / path.split("/")[-1]).exists()
     print(f"separation through the graph: {summary['sim_time_s']:.1f} s simulated in {wall:.1f} s wall")

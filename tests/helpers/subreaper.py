@@ -1,11 +1,12 @@
 """Run a command as a child subreaper, signal it when told, and report what it leaves behind.
 
-    python subreaper.py SIGNAL WHEN -- COMMAND...
+    python subreaper.py [group:]SIGNAL WHEN -- COMMAND...
 
 This process makes itself a child subreaper (prctl PR_SET_CHILD_SUBREAPER), so every process the command starts
 and orphans is re-parented here rather than to init, and can be seen. It starts COMMAND, waits for ``WHEN``: a
 number of seconds, or ``line:TEXT`` (a line of the command's stderr containing TEXT), sends SIGNAL (INT, TERM or
-KILL) to it, waits for it to exit, then waits up to 10 s for every descendant to be gone and prints one JSON
+KILL) to it (``group:INT``: to its whole process group, as a terminal's Ctrl-C; the command then starts in a
+session of its own), waits for it to exit, then waits up to 10 s for every descendant to be gone and prints one JSON
 line: the command's exit status, the seconds from its exit until the last descendant was gone, and the PIDs and
 command lines of those still alive at the deadline (which it then kills), and the command's whole stderr.
 """
@@ -14,6 +15,7 @@ from __future__ import annotations
 
 import ctypes
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -39,13 +41,14 @@ def alive_descendants(me: psutil.Process) -> dict[int, dict]:
 
 
 def main() -> int:
-    sig = getattr(signal, f"SIG{sys.argv[1]}")
+    group = sys.argv[1].startswith("group:")
+    sig = getattr(signal, f"SIG{sys.argv[1].removeprefix('group:')}")
     when = sys.argv[2]
     cmd = sys.argv[sys.argv.index("--") + 1:]
     if ctypes.CDLL(None, use_errno=True).prctl(PR_SET_CHILD_SUBREAPER, 1, 0, 0, 0) != 0:
         raise OSError(ctypes.get_errno(), "prctl(PR_SET_CHILD_SUBREAPER)")
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            stdin=subprocess.DEVNULL)
+                            stdin=subprocess.DEVNULL, start_new_session=group)
     seen = threading.Event()
     lines: list[str] = []
 
@@ -61,7 +64,13 @@ def main() -> int:
         seen.wait(120.0)
     else:
         threading.Event().wait(float(when))   # the instant is the input of the trial
-    proc.send_signal(sig)
+    if group:
+        try:
+            os.killpg(proc.pid, sig)
+        except ProcessLookupError:
+            pass        # the whole group has ended already
+    else:
+        proc.send_signal(sig)
     status = proc.wait(timeout=60)
     exited = time.monotonic()
     reader.join(10.0)   # the whole of its stderr, to its end

@@ -10,6 +10,7 @@ Without simulated time there is no step clock and nothing is refused on that gro
 
 from __future__ import annotations
 
+from rclpy.clock import ROSClock
 from rclpy.node import Node
 
 FUTURE_STEPS = 1000
@@ -29,10 +30,12 @@ class StepClock:
         # The controllers read this clock on every 1 ms step, before their command: rclpy's Clock.now() builds a
         # Time object around the reading (10 us at the median and 35 us at the 99th percentile here, in a process
         # that sleeps between steps, against 3.5 and 16 us for the reading alone). The clock's handle gives the
-        # reading and the sim-time flag under the same lock Clock.now() and ros_time_is_active take.
+        # reading and the sim-time flag as Clock.now() and ROSClock.ros_time_is_active take them (a node's clock is
+        # a ROSClock; any other clock, or a handle without those calls, goes the public way).
         handle = getattr(self._clock, "handle", None)
-        self._handle = handle if all(hasattr(handle, a) for a in ("get_now", "get_ros_time_override_is_enabled")) \
-            else None
+        direct = isinstance(self._clock, ROSClock) and all(
+            hasattr(handle, a) for a in ("get_now", "get_ros_time_override_is_enabled"))
+        self._handle = handle if direct else None
 
     def now(self) -> int | None:
         handle = self._handle

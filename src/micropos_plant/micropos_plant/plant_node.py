@@ -507,11 +507,17 @@ class PlantNode(Node):
         """At the node's stop (micropos_common.lifecycle, before the node is destroyed): the samples and truth of the
         steps already out go too, an unbounded run's last partial batch; the stop waits up to CLOSE_ACK_S for the
         readers to acknowledge them (the recorder is stopped after the plant and takes them in)."""
-        if not (self.raw_batch or self.truth_batch):
-            return
-        self.flush_batches()
-        for pub in (self.raw_pub, self.truth_pub):
-            pub.wait_for_all_acked(Duration(seconds=CLOSE_ACK_S))
+        if not self.context.ok():
+            return   # rclpy already shut down under the node: nothing can go out
+        samples, states = len(self.raw_batch), len(self.truth_batch)
+        acked = True
+        if samples or states:
+            self.flush_batches()
+            deadline = time.monotonic() + CLOSE_ACK_S
+            acked = all(pub.wait_for_all_acked(Duration(seconds=max(deadline - time.monotonic(), 0.0)))
+                        for pub in (self.raw_pub, self.truth_pub))
+        self.get_logger().info(f"stopped at step {self.machine.k}: its last {samples} sample(s) and {states} truth "
+                               f"state(s) sent{'' if acked else f', not all acknowledged within {CLOSE_ACK_S} s'}")
 
     def flush_batches(self) -> None:
         """Send the samples and truth collected since the last batch (micropos_common.batches), if any."""

@@ -74,6 +74,23 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("micropos: interrupted", file=sys.stderr)
         return 130
+    except Exception as exc:
+        if not _raised_by_an_interrupt(exc):
+            raise
+        # e.g. Ctrl-C inside a compiled module's import: pybind11 turns it into "ImportError: initialization failed"
+        print("micropos: interrupted", file=sys.stderr)
+        return 130
+
+
+def _raised_by_an_interrupt(exc: BaseException) -> bool:
+    """Whether ``exc`` was raised while a KeyboardInterrupt was being handled (its context chain holds one)."""
+    seen: set[int] = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
 
 
 if __name__ == "__main__":
