@@ -35,8 +35,13 @@ BATCH_ITEMS = {
     "micropos_msgs/msg/PlantTruthBatch": "states",
 }
 
-#: the topics that carry them (micropos_common.topics' names)
-BATCHED_TOPICS = ("/pickup/raw", "/pickup/estimate", "/plant/truth")
+#: topic (micropos_common.topics' names: a contract module imports no other) -> the batch type it carries
+BATCH_TYPES = {
+    "/pickup/raw": "micropos_msgs/msg/PickupSampleBatch",
+    "/pickup/estimate": "micropos_msgs/msg/PickupEstimateBatch",
+    "/plant/truth": "micropos_msgs/msg/PlantTruthBatch",
+}
+BATCHED_TOPICS = tuple(BATCH_TYPES)
 
 DEFAULT_BATCH_STEPS = 10
 MAX_BATCH_STEPS = 25
@@ -60,12 +65,25 @@ def check_batch_steps(batch_steps: int, pace_window_steps: int) -> None:
                          "reporting period")
 
 
+def _type_name(cls: type) -> str:
+    """``pkg/msg/Type`` of a micropos_msgs message class, from its class name (as rclpy and rosbags both name it)."""
+    return f"micropos_msgs/msg/{cls.__name__.rsplit('__', 1)[-1]}"
+
+
+def batch_of(cls: type, items: list[Any]) -> Any:
+    """A batch message of ``cls`` (a batch type of BATCH_ITEMS) holding ``items`` (per-step messages, oldest first,
+    at least one), with the header and step of its last item."""
+    batch = cls(**{BATCH_ITEMS[_type_name(cls)]: items})
+    batch.header, batch.step = items[-1].header, items[-1].step
+    return batch
+
+
 def per_item(callback: Callable[[Any], None], after: Callable[[], None] | None = None) -> Callable[[Any], None]:
     """A subscription callback for a batch type that hands each of the batch's items to ``callback``, oldest
-    first (the field is found from the message's class name, as rclpy and rosbags both name it), then calls
-    ``after()`` once (a consumer's ``ProgressReporter.flush``)."""
+    first (the field is found from the message's class name), then calls ``after()`` once (a consumer's
+    ``ProgressReporter.flush``)."""
     def take(batch: Any) -> None:
-        for item in items_of(f"micropos_msgs/msg/{type(batch).__name__.rsplit('__', 1)[-1]}", batch):
+        for item in items_of(_type_name(type(batch)), batch):
             callback(item)
         if after is not None:
             after()

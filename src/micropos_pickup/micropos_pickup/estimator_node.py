@@ -23,6 +23,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.node import Node
 
 from micropos_common import qos, topics
+from micropos_common.batches import batch_of
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
@@ -70,8 +71,7 @@ class EstimatorNode(Node):
         estimates = [est for est in map(self._estimate, batch.samples) if est is not None]
         if not estimates:
             return
-        out = PickupEstimateBatch(estimates=estimates)
-        out.header, out.step = estimates[-1].header, estimates[-1].step
+        out = batch_of(PickupEstimateBatch, estimates)
         self.estimate_pub.publish(out)
         self.progress.taken(out.step)
         self.progress.flush()   # at every batch's end (micropos_common.batches, Pacing)
@@ -105,6 +105,7 @@ class EstimatorNode(Node):
         est.valid = out.valid
         est.over_range = bool(msg.over_range)
         return est
+
 
 def main(args=None) -> int:
     return run(EstimatorNode, args, "pickup_estimator_node")

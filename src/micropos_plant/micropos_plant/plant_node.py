@@ -522,14 +522,10 @@ class PlantNode(Node):
     def flush_batches(self) -> None:
         """Send the samples and truth collected since the last batch (micropos_common.batches), if any."""
         if self.raw_batch:
-            batch = PickupSampleBatch(samples=self.raw_batch)
-            batch.header, batch.step = self.raw_batch[-1].header, self.raw_batch[-1].step
-            self.raw_pub.publish(batch)
+            self.raw_pub.publish(batches.batch_of(PickupSampleBatch, self.raw_batch))
             self.raw_batch = []
         if self.truth_batch:
-            batch = PlantTruthBatch(states=self.truth_batch)
-            batch.header, batch.step = self.truth_batch[-1].header, self.truth_batch[-1].step
-            self.truth_pub.publish(batch)
+            self.truth_pub.publish(batches.batch_of(PlantTruthBatch, self.truth_batch))
             self.truth_batch = []
 
     def _truth(self, s) -> PlantTruth:
@@ -549,6 +545,7 @@ class PlantNode(Node):
         tr.pickup_deflection = s.pickup_deflection
         tr.surface_radius = s.surface_radius
         return tr
+
 
 def main(args=None) -> int:
     return run(PlantNode, args, "plant_node")

@@ -27,9 +27,11 @@ import time
 from pathlib import Path
 
 from micropos_bringup.jobs.graph_job import GraphJob, JobError
+from micropos_common.batches import BATCH_TYPES
+from micropos_common.topics import PICKUP_RAW
 
 REPLAY_NODES = ("pickup_estimator", "centring")
-RAW_TYPE = "micropos_msgs/msg/PickupSampleBatch"   # what the estimator subscribes to (micropos_common.batches)
+RAW_TYPE = BATCH_TYPES[PICKUP_RAW]   # what the estimator subscribes to
 RECORDED_TOPICS = ("/clock", "/pickup/raw", "/table/x/controller_state", "/table/y/controller_state")
 STATE_MEASURING, STATE_CENTRED, STATE_FAILED, STATE_PAUSED = 1, 3, 4, 5     # micropos_msgs/CentringStatus
 
@@ -98,7 +100,7 @@ def run_centring_replay(bag: Path, run_dir: Path, overrides: dict[str, dict] | N
     say = progress or (lambda text: None)
     try:
         with BagReader(bag) as reader:
-            raw_type = next((i.type for i in reader.topics if i.name == "/pickup/raw"), RAW_TYPE)
+            raw_type = next((i.type for i in reader.topics if i.name == PICKUP_RAW), RAW_TYPE)
             if raw_type != RAW_TYPE:
                 raise ReplayError(f"{bag}: its /pickup/raw carries {raw_type}, not {RAW_TYPE}: recorded before the "
                                   "samples travelled in batches, it cannot feed this estimator (the bag tools still "
