@@ -347,3 +347,63 @@ def test_a_slide_breaking_away_near_the_saturation_is_held_within_the_goal(move_
     volts, pos, modes, _ = run_closed_loop(ctrl, plant, 1500)
     assert abs(pos[-1] - (0.002 + move_m)) <= 1e-7
     assert np.all(volts[-300:] == 0.0) and np.ptp(pos[-300:]) == 0.0          # at rest, no hunting
+
+
+def _scaled_friction(axis, scale: float, coulomb_ratio: float | None = None, **changes):
+    """``axis`` with its static friction times ``scale`` (and fc = ratio x fs, the model's ratio by default)."""
+    fs = scale * axis.static_friction_n
+    ratio = axis.coulomb_friction_n / axis.static_friction_n if coulomb_ratio is None else coulomb_ratio
+    return dataclasses.replace(axis, static_friction_n=fs, coulomb_friction_n=ratio * fs, **changes)
+
+
+@pytest.mark.parametrize(("scale", "volts", "periods"), [(0.55, 1.4, 1), (0.55, 0.9, 2), (1.6, 2.3, 1)])
+def test_the_friction_scale_a_pulse_measures_is_the_slides(scale, volts, periods):
+    """A pulse on this file's fine-step slide (friction `scale` x the model's, the current's lag included), then
+    0 V until it sticks: the scale the reduced model infers from the travel is the slide's, to 3 %."""
+    from micropos_control.friction_comp import SlideModel
+
+    plant = StictionPlant(_scaled_friction(AXIS, scale), 0.002)
+    for _ in range(periods):
+        plant.step(volts)
+    for _ in range(60):
+        plant.step(0.0)
+    travel = plant.position - 0.002
+    assert plant.stuck and travel > 1e-8
+    lam = SlideModel.from_axis(AXIS).friction_scale_of_travel([volts] * periods, T, travel, 0.2, 5.0)
+    assert lam == pytest.approx(scale, rel=0.03)
+
+
+@pytest.mark.parametrize("move_m", [3e-7, 1e-6, 2e-6, -1.5e-6])
+@pytest.mark.parametrize(("scale", "coulomb_ratio"), [(0.55, 0.7), (1.8, 0.65)])
+def test_short_moves_on_a_slide_unlike_its_model_end_inside_the_goal(scale, coulomb_ratio, move_m):
+    """A slide with half or twice the model's friction (another Coulomb ratio too), moves a pulse reaches: the
+    pulses learn the slide's friction and end within 0.1 um, at rest, without overshooting by 1 um, where a pulse
+    sized on the model goes 2 to 5 times too far on the freer slide (and the old travel-factor correction hunted
+    between +-360 nm on such a slide, then widened its band past 0.1 um)."""
+    plant_axis = _scaled_friction(AXIS, scale, coulomb_ratio)
+    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
+    plant = StictionPlant(plant_axis, 0.002)
+    target = 0.002 + move_m
+    ctrl.set_reference(target)
+    volts, pos, modes, _ = run_closed_loop(ctrl, plant, 600)
+    assert abs(pos[-1] - target) <= 1e-7
+    assert np.max(math.copysign(1.0, move_m) * (pos - target)) <= 1e-6
+    assert np.all(volts[-100:] == 0.0) and np.ptp(pos[-100:]) == 0.0          # at rest, no hunting
+    lo, hi = ctrl.friction_scale_bracket
+    assert lo <= ctrl.friction_scale <= hi
+
+
+@pytest.mark.parametrize("move_m", [1e-4, 1e-3])
+def test_the_approach_stops_a_heavier_weaker_freer_table_without_overshoot(move_m):
+    """A table 15 % heavier, with a 5 % weaker drive and 55 % of the model's friction: the observer's model-based
+    velocity lags the table's while it brakes, and braking on it overshoots by 1.5 um; braking on the measured
+    velocity stops it within the 1 um overshoot goal (0.6-0.7 um) and ends within 0.1 um."""
+    plant_axis = _scaled_friction(AXIS, 0.55, moving_mass_kg=1.15 * AXIS.moving_mass_kg,
+                                  amplifier_gain=0.95 * AXIS.amplifier_gain)
+    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
+    plant = StictionPlant(plant_axis, 0.001)
+    target = 0.001 + move_m
+    ctrl.set_reference(target)
+    volts, pos, modes, _ = run_closed_loop(ctrl, plant, 1500)
+    assert np.max(pos - target) <= 1e-6
+    assert abs(pos[-1] - target) <= 1e-7 and np.all(volts[-100:] == 0.0)

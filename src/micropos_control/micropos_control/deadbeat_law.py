@@ -25,12 +25,17 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    velocity reversal; milliseconds a step). The brake margin (default 50%) makes either start braking early
    enough for a plant 20% heavier and weaker than the model, at a cost of about 5% in time. Both end where the
    deadbeat sequence fits the saturation, and 1. takes over. From rest the first input must break the slide
-   away: ``d u[0] >= (1 + breakaway margin) fs / (N/V)``; a move a pulse reaches (4 periods at U: 8 um on x and
-   17 um on y at 2.5 V for the default model) is made by a breakaway pulse (4.), at once when the error is clearly
-   outside the hold band (more than twice the band plus 6 sensor sigmas), else after measuring the rest
-   position. (An approach from rest over a few hundred nanometres, braking at ``Ub`` above the breakaway voltage,
-   ends with the table breaking away backwards, and the observer, which sees the slide stick and break every
-   step, follows it only loosely: a 60 nm limit cycle at +-U.) The approach plans from rest with zero velocity
+   away: ``d u[0] >= (1 + breakaway margin) fs / (N/V)``; a move a pulse reaches (one period at U: 0.5 um on x
+   and 1.1 um on y at 2.5 V for the default model; further the closed loop of the approach misses by less than an
+   open-loop pulse on a slide unlike its model) is made by a breakaway pulse (4.), at once when the error is
+   clearly outside the hold band (more than twice the band plus 6 sensor sigmas), else after measuring the rest
+   position. With a precise sensor (LVDT) the approach brakes on the measured velocity, the backward difference
+   ``(3 y[k] - 4 y[k-1] + y[k-2]) / (2 T)`` (exact under a constant acceleration, noise about 2.5 sigma / T): the
+   observer's velocity comes from the model's forces and lags a table heavier, weaker or freer than its model by up
+   to 1 mm/s, which the braking surface would carry past the set-point. (An approach from rest over a few hundred
+   nanometres, braking at ``Ub`` above the breakaway voltage, ends with the table breaking away backwards, and the
+   observer, which sees the slide stick and break every step, follows it only loosely: a 60 nm limit cycle at
+   +-U.) The approach plans from rest with zero velocity
    when the observer says the table is at rest: its sub-threshold velocity is sensor noise. A slide without
    static friction to break is captured from rest directly. A table moving away from the set-point is first
    stopped; an approach that has to do so a third time is hunting (the model is too far from the slide) and,
@@ -39,17 +44,21 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    from the sensor noise) is its rest position. Inside the hold band (default 50 nm for an LVDT-class sensor) the
    law holds 0 V: the slide's static friction holds the table, no hunting. A drift beyond twice the band in HOLD
    re-engages.
-4. **BREAKAWAY** (stuck outside the band, within reach of a pulse): a pulse of 1..4 periods sized from fs by the
-   reduced slide model (:class:`~micropos_control.friction_comp.SlideModel`: travel = pulse + coast under
-   Coulomb friction), then 0 V and 3. again. Where the breakaway voltage lies near the saturation, the amplitude
-   has no room and one more period multiplies the travel: the periods after the first are then lowered to reach
-   the distance (``SlideModel.design_pulse_profile``). Where even the least pulse (one period at the breakaway
-   voltage) would go past the band on the far side, the pulse aims that least move beyond the set-point, and the
-   next, least pulse comes back onto it. What each pulse really moved corrects the next one (a travel factor
-   kappa), a pulse that did not move the table raises the breakaway voltage by 15% (the slide's fs may be larger
-   than the model's) and a smallest pulse that went 1.5 times too far lowers it by 7%. After every 4 pulses that
-   did not end inside the band it is widened by half (up to 0.5 um): a slide unlike its model is held where it
-   can be, instead of hunting. Further away than a 4-period pulse reaches: 2. from rest.
+4. **BREAKAWAY** (stuck outside the band, within reach of a pulse): a pulse of 1..2 periods sized by the reduced
+   slide model (:class:`~micropos_control.friction_comp.SlideModel`: travel = pulse + coast under Coulomb
+   friction) with the slide's *learned* friction ``lam fs``, ``lam fc``, then 0 V and 3. again. The friction
+   scale ``lam`` is what the pulses measure: a pulse that moved the table by ``s`` gives the ``lam`` whose model
+   travel of that pulse is ``s`` (``SlideModel.friction_scale_of_travel``; the travel falls as ``lam`` grows, so
+   the root is unique), and bounds it from above (``lam fs`` below the pulse's force); a pulse that did not move
+   it bounds it from below and raises it by 15%. The breakaway voltage follows, ``(1 + margin) lam fs / (N/V)``.
+   Until a pulse has moved the slide, a pulse is sized for the freest slide of docs/UNCERTAINTY.md (``lam =
+   0.5``): on a stickier one it falls short and the next, sized on what it measured, finishes the move. Where the
+   breakaway voltage lies near the saturation, the amplitude has no room and one more period multiplies the
+   travel: the periods after the first are then lowered to reach the distance (``design_pulse_profile``). Where
+   even the least pulse (one period at the breakaway voltage) would go past the band on the far side, the pulse
+   aims that least move beyond the set-point, and the next, least pulse comes back onto it. After every 4 pulses
+   that did not end inside the band it is widened by half (up to 0.5 um): a slide whose least move is larger than
+   the band is held where it can be, instead of hunting. ``lam`` and its bracket persist across set-points.
 
 With a noisy sensor (1-sigma above 0.1 um, e.g. the 12-bit potentiometer: 1.27 um steps, 0.5 um noise) the
 observer is the steady-state Kalman one (:class:`~micropos_control.observer.KalmanObserver`) instead of the deadbeat
@@ -85,8 +94,14 @@ _OPEN_LOOP = "open_loop"
 
 #: periods to wait for a sliding table to stick before planning again from where it is
 _MAX_SETTLE_WAIT = 50
-#: longest breakaway pulse (periods); further moves from rest are the approach's
-_MAX_PULSE_STEPS = 4
+#: longest breakaway pulse (periods); further moves from rest are the approach's (closed loop: on a slide unlike its
+#: model a longer open-loop pulse misses by more than the approach does)
+_MAX_PULSE_STEPS = 2
+#: the range of the slide's friction scale (fs and fc over the model's) the pulses may learn
+_FRICTION_SCALE_RANGE = (0.2, 5.0)
+_PULSE_REACH_STEPS = 1
+#: the friction scale the first pulse is sized for: the freest slide of docs/UNCERTAINTY.md (static friction x0.5)
+_FIRST_PULSE_FRICTION_SCALE = 0.5
 #: unsuccessful pulses after which the hold band is widened by 1.5, up to _MAX_BAND_M (m)
 _PULSES_PER_WIDENING = 4
 _MAX_BAND_M = 5e-7
@@ -152,6 +167,8 @@ class DeadbeatLaw(AxisController):
         self.open_loop_final = final_approach == "open" or (
             final_approach == "auto" and sigma > NOISY_SENSOR_SIGMA_M and self.observer_kind == "deadbeat")
         self.slide = SlideModel.from_axis(self.model_params)
+        # a precise sensor: the approach brakes on the measured velocity (its noise ~ 2.5 sigma / T)
+        self.measured_velocity = sigma <= NOISY_SENSOR_SIGMA_M and self.observer_kind == "deadbeat"
         if approach not in APPROACHES:
             raise ValueError(f"approach must be one of {', '.join(APPROACHES)}, got {approach!r}")
         self.approach: ApproachStrategy
@@ -178,9 +195,12 @@ class DeadbeatLaw(AxisController):
                 self._capture_offset(target, self.friction.holding_voltage(d), -d * self.friction.coulomb_n)
             else:
                 self._capture_offset(np.zeros(3), 0.0, 0.0)
-        # learned across moves: breakaway voltage scale and pulse travel factor (real / predicted)
-        self.breakaway_scale = 1.0
-        self.travel_factor = 1.0
+        # learned across moves: the slide's friction as the pulses saw it, a scale of the model's fs and fc, and
+        # the bracket the pulses put it in (a pulse that did not move: above; one that moved: below)
+        self.friction_scale = 1.0
+        self.friction_scale_bracket = (_FRICTION_SCALE_RANGE[0], _FRICTION_SCALE_RANGE[1])
+        self.pulse_slide = self.slide
+        self.friction_seen = False
         self._reset_law()
 
     # ------------------------------------------------------------------------------------------- state
@@ -193,8 +213,7 @@ class DeadbeatLaw(AxisController):
         self._settle_wait = 0
         self._queue: list[tuple[float, Mode, str]] = []
         self._pulse_from: float | None = None
-        self._pulse_predicted = 0.0
-        self._pulse_was_smallest = False
+        self._pulse_profile: list[float] = []
         self._recent: deque[float] = deque(maxlen=_STATIONARY_SAMPLES)
         self._band = self.hold_band_m
         self._pulses = 0
@@ -275,7 +294,7 @@ class DeadbeatLaw(AxisController):
         """Least |u| (V) of a breakaway: (1 + margin) x learned scale x the model's fs-equivalent; where that passes
         the saturation U, halfway from the scaled fs-equivalent to U (the pulses keep a range of amplitudes; one that
         does not break away raises the scale), and at most U."""
-        base = self.breakaway_scale * self.friction.breakaway_voltage
+        base = self.friction_scale * self.friction.breakaway_voltage
         wanted = (1.0 + self.breakaway_margin) * base
         if wanted > self.saturation_v > base:
             return 0.5 * (base + self.saturation_v)
@@ -306,6 +325,11 @@ class DeadbeatLaw(AxisController):
         om_eps = self.velocity_threshold_m_s / r
         error_m = self._reference - r * float(x[0])
         moving = abs(float(x[1])) > om_eps
+        if moving and self.measured_velocity and len(self._recent) >= 3:
+            # the velocity of the last three measurements, exact under a constant acceleration; the observer's
+            # comes from the model's forces, and lags a table heavier or freer than the model by up to 1 mm/s
+            v = (3.0 * self._recent[-1] - 4.0 * self._recent[-2] + self._recent[-3]) / (2.0 * self.sample_period_s)
+            x = np.array([float(x[0]), v / r, float(x[2])])
         if not moving:
             # at rest by the observer's verdict: plan from rest, not from the estimate's sub-threshold velocity
             # (sensor noise through the observer; a surface fed it may take a 100 nm move for a long one)
@@ -413,31 +437,47 @@ class DeadbeatLaw(AxisController):
         """A breakaway pulse can correct this error: friction compensation on, a slide that sticks, in reach."""
         if not self.friction_compensation or self.friction.static_n <= 0.0 or self.friction.coulomb_n <= 0.0:
             return False
-        return self.slide.pulse_travel(self.saturation_v, _MAX_PULSE_STEPS * self.sample_period_s) \
-            >= abs(error_m) / self.travel_factor
+        return self.pulse_slide.pulse_travel(self.saturation_v, _PULSE_REACH_STEPS * self.sample_period_s) \
+            >= abs(error_m)
 
-    def _raise_breakaway(self) -> None:
-        """A breakaway failed: raise the breakaway voltage by 15% (up to the saturation)."""
-        limit = self.saturation_v / max(self.friction.breakaway_voltage * (1.0 + self.breakaway_margin), 1e-12)
-        self.breakaway_scale = min(self.breakaway_scale * 1.15, max(limit, 1.0))
+    def _set_friction_scale(self, scale: float) -> None:
+        lo, hi = self.friction_scale_bracket
+        self.friction_scale = min(max(scale, lo), hi)
+        self.pulse_slide = self.slide.with_friction_scale(self.friction_scale)
+
+    def _raise_breakaway(self, voltage: float | None = None) -> None:
+        """A drive of ``voltage`` (V; None: the breakaway voltage) did not break the slide away: its static friction
+        is above that drive's force, so the scale is at least ``|voltage| / ub`` (the model's breakaway voltage ub);
+        the next try goes 15% above the larger of that and the scale now (up to the saturation)."""
+        ub = self.friction.breakaway_voltage
+        if ub <= 0.0:
+            return
+        u = self.breakaway_voltage if voltage is None else abs(voltage)
+        lo, hi = self.friction_scale_bracket
+        floor = min(u / ub, hi)
+        self.friction_scale_bracket = (max(lo, floor), max(hi, floor))
+        limit = self.saturation_v / (ub * (1.0 + self.breakaway_margin))
+        self._set_friction_scale(min(1.15 * max(self.friction_scale, floor), max(limit, floor)))
 
     def _learn_from_pulse(self, rest: float) -> None:
-        """Compare what the last pulse moved with what the model predicted; adapt the next pulse."""
+        """What the last pulse moved gives the slide's friction scale (module docstring, 4.)."""
         if self._pulse_from is None:
             return
         moved = rest - self._pulse_from
-        predicted = self._pulse_predicted
+        profile, self._pulse_profile = self._pulse_profile, []
         self._pulse_from = None
         if abs(moved) < 0.5 * self.hold_band_m:
-            # it did not break away: the slide's static friction is above the model's
-            self._raise_breakaway()
+            # it did not break away: the slide's static friction is above the pulse's force
+            self._raise_breakaway(profile[0])
             return
-        if predicted != 0.0 and moved * predicted > 0.0:
-            ratio = (moved / predicted) * self.travel_factor
-            self.travel_factor = min(max(ratio, 0.25), 4.0)
-        if self._pulse_was_smallest and abs(moved) > 1.5 * abs(predicted):
-            # even the smallest pulse goes too far: the slide breaks away below the model's fs; lower the pulse
-            self.breakaway_scale = max(self.breakaway_scale * 0.93, 0.5)
+        if moved * profile[0] <= 0.0 or self.friction.breakaway_voltage <= 0.0:
+            return
+        # it broke away: fs below the pulse's force; its travel gives the scale
+        lo, hi = self.friction_scale_bracket
+        hi = max(lo, min(hi, abs(profile[0]) / self.friction.breakaway_voltage))
+        self.friction_scale_bracket = (lo, hi)
+        self.friction_seen = True
+        self._set_friction_scale(self.slide.friction_scale_of_travel(profile, self.sample_period_s, moved, lo, hi))
 
     def _start_pulse(self, rest: float, error: float) -> LawCommand | None:
         """A breakaway pulse from the rest position ``rest`` (m) for the ``error`` (m); None if none reaches it.
@@ -446,10 +486,15 @@ class DeadbeatLaw(AxisController):
         the pulse aims that smallest move beyond the set-point instead, and the next pulse, the smallest, comes back
         onto it: two moves of at least the smallest make any correction.
         """
-        smallest = abs(self.slide.pulse_travel(self.breakaway_voltage, self.sample_period_s)) * self.travel_factor
-        aim = error + math.copysign(smallest, error) if abs(error) < smallest - self._band else error
-        pulse = self.slide.design_pulse_profile(aim / self.travel_factor, self.breakaway_voltage, self.saturation_v,
-                                                self.sample_period_s, _MAX_PULSE_STEPS)
+        if self.friction_seen:
+            slide = self.pulse_slide
+            smallest = abs(slide.pulse_travel(self.breakaway_voltage, self.sample_period_s))
+            aim = error + math.copysign(smallest, error) if abs(error) < smallest - self._band else error
+        else:
+            # no pulse has moved this slide yet: size the first one for the freest slide it may be
+            slide, aim = self.pulse_slide.with_friction_scale(_FIRST_PULSE_FRICTION_SCALE), error
+        pulse = slide.design_pulse_profile(aim, self.breakaway_voltage, self.saturation_v, self.sample_period_s,
+                                           _MAX_PULSE_STEPS)
         if pulse is None:
             return None
         self._pulses += 1
@@ -458,8 +503,7 @@ class DeadbeatLaw(AxisController):
             self._band = min(1.5 * self._band, max(_MAX_BAND_M, self.hold_band_m))
         u, steps = pulse[0], len(pulse)
         self._pulse_from = rest
-        self._pulse_predicted = self.travel_factor * self.slide.profile_travel(pulse, self.sample_period_s)
-        self._pulse_was_smallest = steps == 1 and abs(u) <= self.breakaway_voltage * (1.0 + 1e-9)
+        self._pulse_profile = list(pulse)
         then = f", then {pulse[-1]:+.3f} V" if steps > 1 and pulse[-1] != u else ""
         msg = f"breakaway pulse {u:+.3f} V x {steps}{then} for {error * 1e9:+.0f} nm"
         self._queue = [(v, Mode.BREAKAWAY, msg) for v in pulse]

@@ -13,7 +13,9 @@ Coulomb voltage ``fc r Ra / (Kt Ka)`` (V); the armature current that holds the C
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+
+from scipy.optimize import brentq
 
 from micropos_plant.params import AxisParams
 
@@ -115,6 +117,36 @@ class SlideModel:
                    damping_n_s_per_m=axis.reflected_damping / r ** 2 + kt * kv / (ra * r ** 2),
                    force_per_volt=kt * axis.amplifier_gain / (ra * r),
                    coulomb_n=axis.coulomb_friction_n, static_n=axis.static_friction_n)
+
+    def with_friction_scale(self, scale: float) -> SlideModel:
+        """This slide with its static and Coulomb friction multiplied by ``scale`` (> 0)."""
+        return replace(self, coulomb_n=scale * self.coulomb_n, static_n=scale * self.static_n)
+
+    def friction_scale_of_travel(self, voltages, period_s: float, travel_m: float, lo: float,
+                                 hi: float) -> float:
+        """The friction scale ``lam`` in ``[lo, hi]`` for which :meth:`profile_travel` of ``voltages`` on
+        :meth:`with_friction_scale` (``lam``) equals the measured ``|travel_m|`` (m): the slide's friction as a
+        pulse saw it.
+
+        The travel falls as ``lam`` grows (a larger net force ``k u - lam fc`` neither accelerates the table as much
+        nor lets it coast as far) and is zero once ``lam fs >= k |u[0]|``; so the root is unique where it exists.
+        A travel beyond what ``lo`` gives returns ``lo``, one below what the largest scale that still breaks the
+        slide away (at most ``hi``) gives returns that scale. Root by Brent's method (scipy), to 1e-4 relative.
+        """
+        if not 0.0 < lo <= hi:
+            raise ValueError(f"friction_scale_of_travel: need 0 < lo <= hi, got {lo}, {hi}")
+        target = abs(travel_m)
+        breaks = self.force_per_volt * abs(voltages[0]) / self.static_n if self.static_n > 0.0 else math.inf
+        hi = min(hi, breaks * (1.0 - 1e-9))
+        if hi <= lo:
+            return hi if hi > 0.0 else lo
+        def excess(lam: float) -> float:
+            return abs(self.with_friction_scale(lam).profile_travel(voltages, period_s)) - target
+        if excess(lo) <= 0.0:
+            return lo
+        if excess(hi) >= 0.0:
+            return hi
+        return float(brentq(excess, lo, hi, xtol=1e-4 * lo, rtol=1e-4))
 
     def pulse_travel(self, voltage: float, duration_s: float) -> float:
         """Distance (m, signed like ``voltage``) a table at rest travels for a pulse, then 0 V until it sticks.
