@@ -99,7 +99,8 @@ _MAX_SETTLE_WAIT = 50
 _MAX_PULSE_STEPS = 2
 #: the range of the slide's friction scale (fs and fc over the model's) the pulses may learn
 _FRICTION_SCALE_RANGE = (0.2, 5.0)
-_PULSE_REACH_STEPS = 1
+#: the longest move a pulse makes (m): further, the closed loop of the approach misses by less
+_MAX_PULSE_MOVE_M = 5e-6
 #: the friction scale the first pulse is sized for: the freest slide of docs/UNCERTAINTY.md (static friction x0.5)
 _FIRST_PULSE_FRICTION_SCALE = 0.5
 #: unsuccessful pulses after which the hold band is widened by 1.5, up to _MAX_BAND_M (m)
@@ -437,8 +438,8 @@ class DeadbeatLaw(AxisController):
         """A breakaway pulse can correct this error: friction compensation on, a slide that sticks, in reach."""
         if not self.friction_compensation or self.friction.static_n <= 0.0 or self.friction.coulomb_n <= 0.0:
             return False
-        return self.pulse_slide.pulse_travel(self.saturation_v, _PULSE_REACH_STEPS * self.sample_period_s) \
-            >= abs(error_m)
+        return abs(error_m) <= min(_MAX_PULSE_MOVE_M, self.pulse_slide.pulse_travel(
+            self.saturation_v, _MAX_PULSE_STEPS * self.sample_period_s))
 
     def _set_friction_scale(self, scale: float) -> None:
         lo, hi = self.friction_scale_bracket
