@@ -356,21 +356,25 @@ def _scaled_friction(axis, scale: float, coulomb_ratio: float | None = None, **c
     return dataclasses.replace(axis, static_friction_n=fs, coulomb_friction_n=ratio * fs, **changes)
 
 
-@pytest.mark.parametrize(("scale", "volts", "periods"), [(0.55, 1.4, 1), (0.55, 0.9, 2), (1.6, 2.3, 1)])
-def test_the_friction_scale_a_pulse_measures_is_the_slides(scale, volts, periods):
-    """A pulse on this file's fine-step slide (friction `scale` x the model's, the current's lag included), then
-    0 V until it sticks: the scale the reduced model infers from the travel is the slide's, to 3 %."""
+@pytest.mark.parametrize(("scale", "ratio", "volts", "periods"),
+                         [(0.55, 0.7, 1.4, 1), (0.55, 0.8, 0.9, 2), (1.6, 0.65, 2.3, 1), (1.0, 0.9, 1.5, 1)])
+def test_the_coulomb_friction_a_pulse_measures_is_the_slides(scale, ratio, volts, periods):
+    """A pulse on this file's fine-step slide (the current's lag included), then 0 V until it sticks: the Coulomb
+    friction the reduced model infers from the travel is the slide's, to 5 % (the reduced model leaves out the
+    current's 21 us lag: 3.5 % on the stickiest case), whatever its static friction."""
     from micropos_control.friction_comp import SlideModel
 
-    plant = StictionPlant(_scaled_friction(AXIS, scale), 0.002)
+    plant_axis = _scaled_friction(AXIS, scale, ratio)
+    plant = StictionPlant(plant_axis, 0.002)
     for _ in range(periods):
         plant.step(volts)
     for _ in range(60):
         plant.step(0.0)
     travel = plant.position - 0.002
     assert plant.stuck and travel > 1e-8
-    lam = SlideModel.from_axis(AXIS).friction_scale_of_travel([volts] * periods, T, travel, 0.2, 5.0)
-    assert lam == pytest.approx(scale, rel=0.03)
+    fc0 = AXIS.coulomb_friction_n
+    fc = SlideModel.from_axis(AXIS).coulomb_of_travel([volts] * periods, T, travel, 0.2 * fc0, 5.0 * fc0)
+    assert fc == pytest.approx(plant_axis.coulomb_friction_n, rel=0.05)
 
 
 @pytest.mark.parametrize("move_m", [3e-7, 1e-6, 2e-6, -1.5e-6])
@@ -389,8 +393,8 @@ def test_short_moves_on_a_slide_unlike_its_model_end_inside_the_goal(scale, coul
     assert abs(pos[-1] - target) <= 1e-7
     assert np.max(math.copysign(1.0, move_m) * (pos - target)) <= 1e-6
     assert np.all(volts[-100:] == 0.0) and np.ptp(pos[-100:]) == 0.0          # at rest, no hunting
-    lo, hi = ctrl.friction_scale_bracket
-    assert lo <= ctrl.friction_scale <= hi
+    lo, hi = ctrl.static_friction_bracket_n                  # forces that did not / did break it away
+    assert lo <= plant_axis.static_friction_n <= hi and lo <= ctrl.static_friction_n <= hi
 
 
 @pytest.mark.parametrize("move_m", [1e-4, 1e-3])

@@ -13,8 +13,9 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
        u = u_ss - K (x^ - x_ss),      K by Ackermann, (Ad - Bd K)^3 = 0
 
    takes the linear model with the force ``f`` to ``x_ss`` in 3 steps. Its 3-step input sequence is predicted from
-   ``x^`` every step; when every input is within the saturation and the velocity does not reverse, the law is in
-   its linear region and is applied for 3 steps.
+   the observer's ``x^`` every step; when every input is within 90 % of the saturation (the capture runs on the
+   model for 3 steps: the rest is for a table unlike it) and the velocity does not reverse, the law is in its
+   linear region and is applied for 3 steps.
 2. **APPROACH** (otherwise): a strategy of :mod:`micropos_control.approach` gives the voltage of the step; the law
    around it is the same for both. ``approach='surface'`` (law ``deadbeat``, the default): the time-optimal
    bang-bang of the reduced slide model on a braking surface evaluated in closed form (full drive while the table
@@ -48,7 +49,7 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    slide model (:class:`~micropos_control.friction_comp.SlideModel`: travel = pulse + coast under Coulomb
    friction) with the slide's *learned* friction ``lam fs``, ``lam fc``, then 0 V and 3. again. The friction
    scale ``lam`` is what the pulses measure: a pulse that moved the table by ``s`` gives the ``lam`` whose model
-   travel of that pulse is ``s`` (``SlideModel.friction_scale_of_travel``; the travel falls as ``lam`` grows, so
+   travel of that pulse is ``s`` (``SlideModel.coulomb_of_travel``; the travel falls as ``lam`` grows, so
    the root is unique), and bounds it from above (``lam fs`` below the pulse's force); a pulse that did not move
    it bounds it from below and raises it by 15%. The breakaway voltage follows, ``(1 + margin) lam fs / (N/V)``.
    Until a pulse has moved the slide, a pulse is sized for the freest slide of docs/UNCERTAINTY.md (``lam =
@@ -97,11 +98,11 @@ _MAX_SETTLE_WAIT = 50
 #: longest breakaway pulse (periods); further moves from rest are the approach's (closed loop: on a slide unlike its
 #: model a longer open-loop pulse misses by more than the approach does)
 _MAX_PULSE_STEPS = 2
-#: the range of the slide's friction scale (fs and fc over the model's) the pulses may learn
+#: the range of the slide's Coulomb friction (over the model's) the pulses may learn
 _FRICTION_SCALE_RANGE = (0.2, 5.0)
 #: the longest move a pulse makes (m): further, the closed loop of the approach misses by less
 _MAX_PULSE_MOVE_M = 5e-6
-#: the friction scale the first pulse is sized for: the freest slide of docs/UNCERTAINTY.md (static friction x0.5)
+#: the Coulomb friction (over the model's) the first pulse is sized for: the freest slide of docs/UNCERTAINTY.md
 _FIRST_PULSE_FRICTION_SCALE = 0.5
 #: unsuccessful pulses after which the hold band is widened by 1.5, up to _MAX_BAND_M (m)
 _PULSES_PER_WIDENING = 4
@@ -110,6 +111,8 @@ _MAX_BAND_M = 5e-7
 _STATIONARY_SAMPLES = 8
 #: reversals (moving away from the set-point) one approach may brake before it is taken for hunting
 _MAX_REVERSALS = 2
+#: the share of U the capture's predicted inputs may use: it runs open to the model's error for 3 steps
+_CAPTURE_FIT = 0.9
 
 
 class DeadbeatLaw(AxisController):
@@ -196,12 +199,13 @@ class DeadbeatLaw(AxisController):
                 self._capture_offset(target, self.friction.holding_voltage(d), -d * self.friction.coulomb_n)
             else:
                 self._capture_offset(np.zeros(3), 0.0, 0.0)
-        # learned across moves: the slide's friction as the pulses saw it, a scale of the model's fs and fc, and
-        # the bracket the pulses put it in (a pulse that did not move: above; one that moved: below)
-        self.friction_scale = 1.0
-        self.friction_scale_bracket = (_FRICTION_SCALE_RANGE[0], _FRICTION_SCALE_RANGE[1])
-        self.pulse_slide = self.slide
+        # learned across moves (module docstring, 4.): the slide's static friction (N) and the bracket the pulses
+        # put it in (a force that did not break it away: below it; one that did: above), its Coulomb friction (N)
+        self.static_friction_n = self.slide.static_n
+        self.static_friction_bracket_n = (0.0, math.inf)
+        self.coulomb_friction_n = self.slide.coulomb_n
         self.friction_seen = False
+        self.pulse_slide = self.slide
         self._reset_law()
 
     # ------------------------------------------------------------------------------------------- state
@@ -283,11 +287,12 @@ class DeadbeatLaw(AxisController):
 
     def _capture_fits(self, x: np.ndarray, x_ss: np.ndarray, u_ss: float, f: float, d: float,
                       om_eps: float) -> tuple[bool, float]:
-        """Whether the deadbeat sequence from x keeps every input within U and never reverses the velocity (the
-        linear region); and its first input (V)."""
+        """Whether the deadbeat sequence from x keeps every input within 0.9 U (the rest for the model's error) and
+        never reverses the velocity (the linear region); and its first input (V)."""
         inputs, oms = self._deadbeat_sequence(x, x_ss, u_ss, f)
         u_sat = self.saturation_v
-        fits = all(-u_sat <= u <= u_sat for u in inputs) and all(d * om >= -om_eps for om in oms)
+        u_fit = _CAPTURE_FIT * u_sat
+        fits = all(-u_fit <= u <= u_fit for u in inputs) and all(d * om >= -om_eps for om in oms)
         return fits, inputs[0]
 
     @property
@@ -295,7 +300,7 @@ class DeadbeatLaw(AxisController):
         """Least |u| (V) of a breakaway: (1 + margin) x learned scale x the model's fs-equivalent; where that passes
         the saturation U, halfway from the scaled fs-equivalent to U (the pulses keep a range of amplitudes; one that
         does not break away raises the scale), and at most U."""
-        base = self.friction_scale * self.friction.breakaway_voltage
+        base = self.static_friction_n / self.slide.force_per_volt
         wanted = (1.0 + self.breakaway_margin) * base
         if wanted > self.saturation_v > base:
             return 0.5 * (base + self.saturation_v)
@@ -326,6 +331,7 @@ class DeadbeatLaw(AxisController):
         om_eps = self.velocity_threshold_m_s / r
         error_m = self._reference - r * float(x[0])
         moving = abs(float(x[1])) > om_eps
+        x_capture = x          # the capture runs on the observer's estimate: it is judged on it
         if moving and self.measured_velocity and len(self._recent) >= 3:
             # the velocity of the last three measurements, exact under a constant acceleration; the observer's
             # comes from the model's forces, and lags a table heavier or freer than the model by up to 1 mm/s
@@ -334,7 +340,7 @@ class DeadbeatLaw(AxisController):
         if not moving:
             # at rest by the observer's verdict: plan from rest, not from the estimate's sub-threshold velocity
             # (sensor noise through the observer; a surface fed it may take a 100 nm move for a long one)
-            x = np.array([float(x[0]), 0.0, float(x[2])])
+            x = x_capture = np.array([float(x[0]), 0.0, float(x[2])])
         if self._approach_steps == 0:
             self._approach_from = self._recent[-1] if self._recent else None
         self._approach_steps += 1
@@ -364,14 +370,14 @@ class DeadbeatLaw(AxisController):
             u_stop = -float(self.model.ad[1] @ x + self.model.ed[1, 0] * f) / float(self.model.bd[1, 0])
             return LawCommand(u_stop, Mode.APPROACH, "braking: moving away from the set-point")
         if not self.open_loop_final:
-            fits, u0 = self._capture_fits(x, x_ss, u_ss, f, d, om_eps)
+            fits, u0 = self._capture_fits(x_capture, x_ss, u_ss, f, d, om_eps)
             # from rest only where no pulse reaches (no static friction, say) and if its first input breaks away
             if fits and (moving or (not self._pulse_reaches(error_m)
                                     and d * u0 >= (first[0] if d > 0 else -first[1]))):
                 self._phase = _CAPTURE
                 self._capture_target = (x_ss, u_ss, f)
                 self._capture_left = self.model.order
-                return self._capture(x)
+                return self._capture(x_capture)
         if not moving and self._pulse_reaches(error_m):
             # too short a move for the approach: a breakaway pulse, at once when the error is clearly outside the
             # band (the table is at rest: the observer says so), else after measuring the rest position
@@ -441,27 +447,26 @@ class DeadbeatLaw(AxisController):
         return abs(error_m) <= min(_MAX_PULSE_MOVE_M, self.pulse_slide.pulse_travel(
             self.saturation_v, _MAX_PULSE_STEPS * self.sample_period_s))
 
-    def _set_friction_scale(self, scale: float) -> None:
-        lo, hi = self.friction_scale_bracket
-        self.friction_scale = min(max(scale, lo), hi)
-        self.pulse_slide = self.slide.with_friction_scale(self.friction_scale)
+    def _set_friction(self, static_n: float, coulomb_n: float) -> None:
+        lo, hi = self.static_friction_bracket_n
+        self.static_friction_n = min(max(static_n, lo), hi)
+        self.coulomb_friction_n = min(coulomb_n, self.static_friction_n)
+        self.pulse_slide = self.slide.with_friction(self.static_friction_n, self.coulomb_friction_n)
 
     def _raise_breakaway(self, voltage: float | None = None) -> None:
         """A drive of ``voltage`` (V; None: the breakaway voltage) did not break the slide away: its static friction
-        is above that drive's force, so the scale is at least ``|voltage| / ub`` (the model's breakaway voltage ub);
-        the next try goes 15% above the larger of that and the scale now (up to the saturation)."""
-        ub = self.friction.breakaway_voltage
-        if ub <= 0.0:
-            return
+        is at least that drive's force ``k |u|`` (the bracket's lower end); the next try goes 15% above the larger of
+        that and the estimate now (up to the saturation)."""
+        k = self.slide.force_per_volt
         u = self.breakaway_voltage if voltage is None else abs(voltage)
-        lo, hi = self.friction_scale_bracket
-        floor = min(u / ub, hi)
-        self.friction_scale_bracket = (max(lo, floor), max(hi, floor))
-        limit = self.saturation_v / (ub * (1.0 + self.breakaway_margin))
-        self._set_friction_scale(min(1.15 * max(self.friction_scale, floor), max(limit, floor)))
+        lo, hi = self.static_friction_bracket_n
+        floor = k * u
+        self.static_friction_bracket_n = (max(lo, floor), max(hi, floor))
+        limit = self.saturation_v * k / (1.0 + self.breakaway_margin)
+        self._set_friction(min(1.15 * max(self.static_friction_n, floor), max(limit, floor)), self.coulomb_friction_n)
 
     def _learn_from_pulse(self, rest: float) -> None:
-        """What the last pulse moved gives the slide's friction scale (module docstring, 4.)."""
+        """What the last pulse moved (module docstring, 4.): the static friction's bracket, the Coulomb friction."""
         if self._pulse_from is None:
             return
         moved = rest - self._pulse_from
@@ -471,14 +476,22 @@ class DeadbeatLaw(AxisController):
             # it did not break away: the slide's static friction is above the pulse's force
             self._raise_breakaway(profile[0])
             return
-        if moved * profile[0] <= 0.0 or self.friction.breakaway_voltage <= 0.0:
+        if moved * profile[0] <= 0.0 or self.slide.coulomb_n <= 0.0:
             return
-        # it broke away: fs below the pulse's force; its travel gives the scale
-        lo, hi = self.friction_scale_bracket
-        hi = max(lo, min(hi, abs(profile[0]) / self.friction.breakaway_voltage))
-        self.friction_scale_bracket = (lo, hi)
+        # it broke away: fs below the pulse's force; its travel gives fc
+        k = self.slide.force_per_volt
+        lo, hi = self.static_friction_bracket_n
+        hi = max(lo, min(hi, k * abs(profile[0])))
+        self.static_friction_bracket_n = (lo, hi)
+        fc0 = self.slide.coulomb_n
+        fc = self.slide.coulomb_of_travel(profile, self.sample_period_s, moved, _FRICTION_SCALE_RANGE[0] * fc0,
+                                          _FRICTION_SCALE_RANGE[1] * fc0)
+        if self.friction_seen or lo > 0.0:
+            static = self.static_friction_n
+        else:
+            static = fc * self.slide.static_n / fc0          # first news of this slide: the model's fs / fc
         self.friction_seen = True
-        self._set_friction_scale(self.slide.friction_scale_of_travel(profile, self.sample_period_s, moved, lo, hi))
+        self._set_friction(static, fc)
 
     def _start_pulse(self, rest: float, error: float) -> LawCommand | None:
         """A breakaway pulse from the rest position ``rest`` (m) for the ``error`` (m); None if none reaches it.
@@ -493,7 +506,9 @@ class DeadbeatLaw(AxisController):
             aim = error + math.copysign(smallest, error) if abs(error) < smallest - self._band else error
         else:
             # no pulse has moved this slide yet: size the first one for the freest slide it may be
-            slide, aim = self.pulse_slide.with_friction_scale(_FIRST_PULSE_FRICTION_SCALE), error
+            slide = self.pulse_slide.with_friction(self.pulse_slide.static_n,
+                                                   _FIRST_PULSE_FRICTION_SCALE * self.pulse_slide.coulomb_n)
+            aim = error
         pulse = slide.design_pulse_profile(aim, self.breakaway_voltage, self.saturation_v, self.sample_period_s,
                                            _MAX_PULSE_STEPS)
         if pulse is None:

@@ -118,35 +118,35 @@ class SlideModel:
                    force_per_volt=kt * axis.amplifier_gain / (ra * r),
                    coulomb_n=axis.coulomb_friction_n, static_n=axis.static_friction_n)
 
-    def with_friction_scale(self, scale: float) -> SlideModel:
-        """This slide with its static and Coulomb friction multiplied by ``scale`` (> 0)."""
-        return replace(self, coulomb_n=scale * self.coulomb_n, static_n=scale * self.static_n)
+    def with_friction(self, static_n: float, coulomb_n: float) -> SlideModel:
+        """This slide with the static friction ``static_n`` and the Coulomb friction ``coulomb_n`` (N)."""
+        return replace(self, static_n=static_n, coulomb_n=coulomb_n)
 
-    def friction_scale_of_travel(self, voltages, period_s: float, travel_m: float, lo: float,
-                                 hi: float) -> float:
-        """The friction scale ``lam`` in ``[lo, hi]`` for which :meth:`profile_travel` of ``voltages`` on
-        :meth:`with_friction_scale` (``lam``) equals the measured ``|travel_m|`` (m): the slide's friction as a
-        pulse saw it.
+    def coulomb_of_travel(self, voltages, period_s: float, travel_m: float, lo_n: float, hi_n: float) -> float:
+        """The Coulomb friction ``fc`` (N) in ``[lo_n, hi_n]`` for which :meth:`profile_travel` of ``voltages``, on
+        a slide that broke away (static friction just below the first period's force ``k |u[0]|``), equals the
+        measured ``|travel_m|`` (m): the slide's Coulomb friction as a pulse saw it.
 
-        The travel falls as ``lam`` grows (a larger net force ``k u - lam fc`` neither accelerates the table as much
-        nor lets it coast as far) and is zero once ``lam fs >= k |u[0]|``; so the root is unique where it exists.
-        A travel beyond what ``lo`` gives returns ``lo``, one below what the largest scale that still breaks the
-        slide away (at most ``hi``) gives returns that scale. Root by Brent's method (scipy), to 1e-4 relative.
+        The static friction enters the travel only through the breakaway (and a re-stick), so what a pulse that
+        moved the table tells is ``fc``. The travel falls as ``fc`` grows (less net force ``k u - fc`` to
+        accelerate the table, more to stop it), so the root is unique; a travel beyond what ``lo_n`` gives returns
+        ``lo_n``, one below what ``hi_n`` (at most ``k |u[0]|``) gives returns that. Brent's method (scipy), to
+        1e-4 relative.
         """
-        if not 0.0 < lo <= hi:
-            raise ValueError(f"friction_scale_of_travel: need 0 < lo <= hi, got {lo}, {hi}")
+        if not 0.0 < lo_n <= hi_n:
+            raise ValueError(f"coulomb_of_travel: need 0 < lo_n <= hi_n, got {lo_n}, {hi_n}")
         target = abs(travel_m)
-        breaks = self.force_per_volt * abs(voltages[0]) / self.static_n if self.static_n > 0.0 else math.inf
-        hi = min(hi, breaks * (1.0 - 1e-9))
-        if hi <= lo:
-            return hi if hi > 0.0 else lo
-        def excess(lam: float) -> float:
-            return abs(self.with_friction_scale(lam).profile_travel(voltages, period_s)) - target
-        if excess(lo) <= 0.0:
-            return lo
-        if excess(hi) >= 0.0:
-            return hi
-        return float(brentq(excess, lo, hi, xtol=1e-4 * lo, rtol=1e-4))
+        breaking = self.force_per_volt * abs(voltages[0]) * (1.0 - 1e-9)
+        hi_n = min(hi_n, breaking)
+        if hi_n <= lo_n:
+            return max(hi_n, 1e-12)
+        def excess(fc: float) -> float:
+            return abs(self.with_friction(breaking, fc).profile_travel(voltages, period_s)) - target
+        if excess(lo_n) <= 0.0:
+            return lo_n
+        if excess(hi_n) >= 0.0:
+            return hi_n
+        return float(brentq(excess, lo_n, hi_n, xtol=1e-4 * lo_n, rtol=1e-4))
 
     def pulse_travel(self, voltage: float, duration_s: float) -> float:
         """Distance (m, signed like ``voltage``) a table at rest travels for a pulse, then 0 V until it sticks.
