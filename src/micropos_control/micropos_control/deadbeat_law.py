@@ -26,9 +26,9 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    velocity reversal; milliseconds a step). The brake margin (default 50%) makes either start braking early
    enough for a plant 20% heavier and weaker than the model, at a cost of about 5% in time. Both end where the
    deadbeat sequence fits the saturation, and 1. takes over. From rest the first input must break the slide
-   away: ``d u[0] >= (1 + breakaway margin) fs / (N/V)``; a move a pulse reaches (one period at U: 0.5 um on x
-   and 1.1 um on y at 2.5 V for the default model; further the closed loop of the approach misses by less than an
-   open-loop pulse on a slide unlike its model) is made by a breakaway pulse (4.), at once when the error is
+   away: ``d u[0] >= (1 + breakaway margin) fs / (N/V)``; a move a pulse reaches (2 periods at U, at most 5 um: 2.1
+   um on x and 4.4 um on y at 2.5 V for the default model; further, the closed loop of the approach misses by less
+   than an open-loop pulse on a slide unlike its model) is made by a breakaway pulse (4.), at once when the error is
    clearly outside the hold band (more than twice the band plus 6 sensor sigmas), else after measuring the rest
    position. With a precise sensor (LVDT) the approach brakes on the measured velocity, the backward difference
    ``(3 y[k] - 4 y[k-1] + y[k-2]) / (2 T)`` (exact under a constant acceleration, noise about 2.5 sigma / T): the
@@ -36,30 +36,32 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    to 1 mm/s, which the braking surface would carry past the set-point. (An approach from rest over a few hundred
    nanometres, braking at ``Ub`` above the breakaway voltage, ends with the table breaking away backwards, and the
    observer, which sees the slide stick and break every step, follows it only loosely: a 60 nm limit cycle at
-   +-U.) The approach plans from rest with zero velocity
-   when the observer says the table is at rest: its sub-threshold velocity is sensor noise. A slide without
-   static friction to break is captured from rest directly. A table moving away from the set-point is first
+   +-U.) The approach plans from rest with zero velocity when the observer says the table is at rest: its
+   sub-threshold velocity is sensor noise. A slide without static friction to break is captured from rest
+   directly. A table moving away from the set-point is first
    stopped; an approach that has to do so a third time is hunting (the model is too far from the slide) and,
    like one found stuck (8 measurements within 6 sensor sigmas), goes to 3.
 3. **HOLD** (settle, then hold): 0 V while the table comes to rest, then the mean of ``M`` measurements (``M``
    from the sensor noise) is its rest position. Inside the hold band (default 50 nm for an LVDT-class sensor) the
    law holds 0 V: the slide's static friction holds the table, no hunting. A drift beyond twice the band in HOLD
    re-engages.
-4. **BREAKAWAY** (stuck outside the band, within reach of a pulse): a pulse of 1..2 periods sized by the reduced
-   slide model (:class:`~micropos_control.friction_comp.SlideModel`: travel = pulse + coast under Coulomb
-   friction) with the slide's *learned* friction ``lam fs``, ``lam fc``, then 0 V and 3. again. The friction
-   scale ``lam`` is what the pulses measure: a pulse that moved the table by ``s`` gives the ``lam`` whose model
-   travel of that pulse is ``s`` (``SlideModel.coulomb_of_travel``; the travel falls as ``lam`` grows, so
-   the root is unique), and bounds it from above (``lam fs`` below the pulse's force); a pulse that did not move
-   it bounds it from below and raises it by 15%. The breakaway voltage follows, ``(1 + margin) lam fs / (N/V)``.
-   Until a pulse has moved the slide, a pulse is sized for the freest slide of docs/UNCERTAINTY.md (``lam =
-   0.5``): on a stickier one it falls short and the next, sized on what it measured, finishes the move. Where the
-   breakaway voltage lies near the saturation, the amplitude has no room and one more period multiplies the
-   travel: the periods after the first are then lowered to reach the distance (``design_pulse_profile``). Where
-   even the least pulse (one period at the breakaway voltage) would go past the band on the far side, the pulse
-   aims that least move beyond the set-point, and the next, least pulse comes back onto it. After every 4 pulses
-   that did not end inside the band it is widened by half (up to 0.5 um): a slide whose least move is larger than
-   the band is held where it can be, instead of hunting. ``lam`` and its bracket persist across set-points.
+4. **BREAKAWAY** (stuck outside the band, within reach of a pulse: up to 2 periods at U and at most 5 um): a pulse
+   of 1..2 periods sized by the reduced slide model (:class:`~micropos_control.friction_comp.SlideModel`: travel =
+   pulse + coast under Coulomb friction) with the slide's *learned* friction, then 0 V and 3. again. The pulses
+   measure it. A pulse that moved the table by ``s`` gives the Coulomb friction ``fc`` whose model travel of that
+   pulse is ``s`` (``SlideModel.coulomb_of_travel``; the static friction enters the travel only through the
+   breakaway, and the travel falls as ``fc`` grows, so the root is unique), and bounds ``fs`` from above (its
+   force ``k |u|`` broke the slide away); a pulse that did not move it bounds ``fs`` from below and raises the
+   estimate by 15%. The first news of a slide sets ``fs`` by the model's ``fs / fc`` ratio, inside its bracket.
+   The breakaway voltage follows, ``(1 + margin) fs / (N/V)``. Until a pulse has moved the slide, a pulse is sized
+   for the freest slide of docs/UNCERTAINTY.md (Coulomb friction x0.5): on a stickier one it falls short and the
+   next, sized on what it measured, finishes the move. Where the breakaway voltage lies near the saturation, the
+   amplitude has no room and one more period multiplies the travel: the periods after the first are then lowered
+   to reach the distance (``design_pulse_profile``). Where even the least pulse (one period at the breakaway
+   voltage) would go past the band on the far side, the pulse aims that least move beyond the set-point, and the
+   next, least pulse comes back onto it. After every 4 pulses that did not end inside the band it is widened by
+   half (up to 0.5 um): a slide whose least move is larger than the band is held where it can be, instead of
+   hunting. What the pulses learned persists across set-points.
 
 With a noisy sensor (1-sigma above 0.1 um, e.g. the 12-bit potentiometer: 1.27 um steps, 0.5 um noise) the
 observer is the steady-state Kalman one (:class:`~micropos_control.observer.KalmanObserver`) instead of the deadbeat
@@ -99,11 +101,11 @@ _MAX_SETTLE_WAIT = 50
 #: model a longer open-loop pulse misses by more than the approach does)
 _MAX_PULSE_STEPS = 2
 #: the range of the slide's Coulomb friction (over the model's) the pulses may learn
-_FRICTION_SCALE_RANGE = (0.2, 5.0)
+_COULOMB_SCALE_RANGE = (0.2, 5.0)
 #: the longest move a pulse makes (m): further, the closed loop of the approach misses by less
 _MAX_PULSE_MOVE_M = 5e-6
 #: the Coulomb friction (over the model's) the first pulse is sized for: the freest slide of docs/UNCERTAINTY.md
-_FIRST_PULSE_FRICTION_SCALE = 0.5
+_FIRST_PULSE_COULOMB_SCALE = 0.5
 #: unsuccessful pulses after which the hold band is widened by 1.5, up to _MAX_BAND_M (m)
 _PULSES_PER_WIDENING = 4
 _MAX_BAND_M = 5e-7
@@ -484,8 +486,8 @@ class DeadbeatLaw(AxisController):
         hi = max(lo, min(hi, k * abs(profile[0])))
         self.static_friction_bracket_n = (lo, hi)
         fc0 = self.slide.coulomb_n
-        fc = self.slide.coulomb_of_travel(profile, self.sample_period_s, moved, _FRICTION_SCALE_RANGE[0] * fc0,
-                                          _FRICTION_SCALE_RANGE[1] * fc0)
+        fc = self.slide.coulomb_of_travel(profile, self.sample_period_s, moved, _COULOMB_SCALE_RANGE[0] * fc0,
+                                          _COULOMB_SCALE_RANGE[1] * fc0)
         if self.friction_seen or lo > 0.0:
             static = self.static_friction_n
         else:
@@ -507,7 +509,7 @@ class DeadbeatLaw(AxisController):
         else:
             # no pulse has moved this slide yet: size the first one for the freest slide it may be
             slide = self.pulse_slide.with_friction(self.pulse_slide.static_n,
-                                                   _FIRST_PULSE_FRICTION_SCALE * self.pulse_slide.coulomb_n)
+                                                   _FIRST_PULSE_COULOMB_SCALE * self.pulse_slide.coulomb_n)
             aim = error
         pulse = slide.design_pulse_profile(aim, self.breakaway_voltage, self.saturation_v, self.sample_period_s,
                                            _MAX_PULSE_STEPS)
