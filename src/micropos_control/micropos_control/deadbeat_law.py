@@ -51,10 +51,11 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    measure it. A pulse that moved the table by ``s`` gives the Coulomb friction ``fc`` whose model travel of that
    pulse is ``s`` (``SlideModel.coulomb_of_travel``; the static friction enters the travel only through the
    breakaway, and the travel falls as ``fc`` grows, so the root is unique), and bounds ``fs`` from above (its
-   force ``k |u|`` broke the slide away); a pulse that did not move it bounds ``fs`` from below and raises the
-   estimate by 15%. The first news of a slide sets ``fs`` by the model's ``fs / fc`` ratio, inside its bracket.
+   force ``k |u|`` broke the slide away); a pulse that did not move it bounds ``fs`` from below and sets the
+   estimate 15% above that bound. ``fs`` is the fitted ``fc`` times the model's ``fs / fc``, inside the bracket,
+   whose lower end loses a tenth with each pulse that moved the table (a slide may loosen).
    The breakaway voltage follows, ``(1 + margin) fs / (N/V)``. Until a pulse has moved the slide, a pulse is sized
-   for the freest slide of docs/UNCERTAINTY.md (Coulomb friction x0.5): on a stickier one it falls short and the
+   for a slide with half the model's Coulomb friction: on a stickier one it falls short and the
    next, sized on what it measured, finishes the move. Where the breakaway voltage lies near the saturation, the
    amplitude has no room and one more period multiplies the travel: the periods after the first are then lowered
    to reach the distance (``design_pulse_profile``). Where even the least pulse (one period at the breakaway
@@ -104,8 +105,10 @@ _MAX_PULSE_STEPS = 2
 _COULOMB_SCALE_RANGE = (0.2, 5.0)
 #: the longest move a pulse makes (m): further, the closed loop of the approach misses by less
 _MAX_PULSE_MOVE_M = 5e-6
-#: the Coulomb friction (over the model's) the first pulse is sized for: the freest slide of docs/UNCERTAINTY.md
+#: the Coulomb friction (over the model's) the first pulse is sized for: a slide with half the model's friction
 _FIRST_PULSE_COULOMB_SCALE = 0.5
+#: what remains of the lower end of the static friction's bracket after each pulse that moved the table
+_BRACKET_AGEING = 0.9
 #: unsuccessful pulses after which the hold band is widened by 1.5, up to _MAX_BAND_M (m)
 _PULSES_PER_WIDENING = 4
 _MAX_BAND_M = 5e-7
@@ -299,9 +302,9 @@ class DeadbeatLaw(AxisController):
 
     @property
     def breakaway_voltage(self) -> float:
-        """Least |u| (V) of a breakaway: (1 + margin) x learned scale x the model's fs-equivalent; where that passes
-        the saturation U, halfway from the scaled fs-equivalent to U (the pulses keep a range of amplitudes; one that
-        does not break away raises the scale), and at most U."""
+        """Least |u| (V) of a breakaway: (1 + margin) x the learned static friction's voltage ``fs / (N/V)``; where
+        that passes the saturation U, halfway from ``fs / (N/V)`` to U (the pulses keep a range of amplitudes; one
+        that does not break away raises ``fs``), and at most U."""
         base = self.static_friction_n / self.slide.force_per_volt
         wanted = (1.0 + self.breakaway_margin) * base
         if wanted > self.saturation_v > base:
@@ -480,20 +483,20 @@ class DeadbeatLaw(AxisController):
             return
         if moved * profile[0] <= 0.0 or self.slide.coulomb_n <= 0.0:
             return
-        # it broke away: fs below the pulse's force; its travel gives fc
+        # it broke away: fs below the pulse's force; its travel gives fc. The lower end of fs's bracket ages (a
+        # slide may loosen, and a breakaway too short to see counted as none): it loses a tenth with each pulse
+        # that moved the table, so the estimate (the model's fs / fc on the fitted fc, inside the bracket) can
+        # come down again
         k = self.slide.force_per_volt
         lo, hi = self.static_friction_bracket_n
+        lo *= _BRACKET_AGEING
         hi = max(lo, min(hi, k * abs(profile[0])))
         self.static_friction_bracket_n = (lo, hi)
         fc0 = self.slide.coulomb_n
         fc = self.slide.coulomb_of_travel(profile, self.sample_period_s, moved, _COULOMB_SCALE_RANGE[0] * fc0,
                                           _COULOMB_SCALE_RANGE[1] * fc0)
-        if self.friction_seen or lo > 0.0:
-            static = self.static_friction_n
-        else:
-            static = fc * self.slide.static_n / fc0          # first news of this slide: the model's fs / fc
         self.friction_seen = True
-        self._set_friction(static, fc)
+        self._set_friction(fc * self.slide.static_n / fc0, fc)
 
     def _start_pulse(self, rest: float, error: float) -> LawCommand | None:
         """A breakaway pulse from the rest position ``rest`` (m) for the ``error`` (m); None if none reaches it.
@@ -507,7 +510,7 @@ class DeadbeatLaw(AxisController):
             smallest = abs(slide.pulse_travel(self.breakaway_voltage, self.sample_period_s))
             aim = error + math.copysign(smallest, error) if abs(error) < smallest - self._band else error
         else:
-            # no pulse has moved this slide yet: size the first one for the freest slide it may be
+            # no pulse has moved this slide yet: size the first one for a slide with half the model's fc
             slide = self.pulse_slide.with_friction(self.pulse_slide.static_n,
                                                    _FIRST_PULSE_COULOMB_SCALE * self.pulse_slide.coulomb_n)
             aim = error
@@ -537,6 +540,7 @@ class DeadbeatLaw(AxisController):
             if self._settle_wait > _MAX_SETTLE_WAIT:
                 self._phase = _APPROACH
                 self.approach.reset()
+                self._pulse_from = None          # a travel that did not end is no measurement of the pulse
                 return self._approach(x)
             return LawCommand(0.0, Mode.HOLD, "waiting for the table to stop")
         self._settle_wait = 0

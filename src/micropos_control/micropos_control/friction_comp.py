@@ -130,8 +130,8 @@ class SlideModel:
         The static friction enters the travel only through the breakaway (and a re-stick), so what a pulse that
         moved the table tells is ``fc``. The travel falls as ``fc`` grows (less net force ``k u - fc`` to
         accelerate the table, more to stop it), so the root is unique; a travel beyond what ``lo_n`` gives returns
-        ``lo_n``, one below what ``hi_n`` (at most ``k |u[0]|``) gives returns that. Brent's method (scipy), to
-        1e-4 relative.
+        ``lo_n``, one below what ``hi_n`` (at most ``k |u[0]|``) gives returns that, and so does an empty range.
+        Brent's method (scipy), to 1e-3 relative (the reduced model's own error is a few per cent).
         """
         if not 0.0 < lo_n <= hi_n:
             raise ValueError(f"coulomb_of_travel: need 0 < lo_n <= hi_n, got {lo_n}, {hi_n}")
@@ -139,14 +139,14 @@ class SlideModel:
         breaking = self.force_per_volt * abs(voltages[0]) * (1.0 - 1e-9)
         hi_n = min(hi_n, breaking)
         if hi_n <= lo_n:
-            return max(hi_n, 1e-12)
+            return hi_n
         def excess(fc: float) -> float:
             return abs(self.with_friction(breaking, fc).profile_travel(voltages, period_s)) - target
         if excess(lo_n) <= 0.0:
             return lo_n
         if excess(hi_n) >= 0.0:
             return hi_n
-        return float(brentq(excess, lo_n, hi_n, xtol=1e-4 * lo_n, rtol=1e-4))
+        return float(brentq(excess, lo_n, hi_n, xtol=1e-3 * lo_n, rtol=1e-3, disp=False))
 
     def pulse_travel(self, voltage: float, duration_s: float) -> float:
         """Distance (m, signed like ``voltage``) a table at rest travels for a pulse, then 0 V until it sticks.
