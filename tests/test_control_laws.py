@@ -421,3 +421,25 @@ def test_braking_on_the_measured_velocity_overshoots_less_than_on_the_observers(
     assert measured < 0.95 * observed and final <= 1e-7
     if (mass, gain, friction, move_m) == (1.15, 0.95, 0.55, 1e-3):
         assert measured <= 1e-6 < observed             # the goal met only on the measured velocity
+
+
+def test_what_the_pulses_learned_follows_a_slide_that_loosens():
+    """Learned on a slide with 1.8 x the model's friction, then the slide loosens to 0.55 x (a warmed-up oil film,
+    a gib backed off): every move still ends within 0.1 um, and after the first one (whose pulse is sized for the
+    old slide) none overshoots by 1 um; the estimate of fs comes down (the stale lower end of its bracket ages).
+    Before the lower end aged, fs could only rise: 2-5 um overshoots on every move after the change."""
+    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
+    sticky = StictionPlant(_scaled_friction(AXIS, 1.8, 0.65), 0.002)
+    for move in (1e-6, -2e-6, 5e-7):
+        ctrl.set_reference(sticky.position + move)
+        run_closed_loop(ctrl, sticky, 600)
+    loose_axis = _scaled_friction(AXIS, 0.55, 0.7)
+    loose = StictionPlant(loose_axis, sticky.position)
+    for i, move in enumerate((3e-7, -6e-7, 1e-6, 2e-6)):
+        target = loose.position + move
+        ctrl.set_reference(target)
+        volts, pos, _, _ = run_closed_loop(ctrl, loose, 600)
+        assert abs(pos[-1] - target) <= 1e-7 and np.all(volts[-100:] == 0.0)
+        if i > 0:
+            assert np.max(math.copysign(1.0, move) * (pos - target)) <= 1e-6
+    assert ctrl.static_friction_n < 0.5 * 1.8 * AXIS.static_friction_n     # on its way down from the sticky slide's
