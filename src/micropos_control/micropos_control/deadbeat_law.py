@@ -204,13 +204,10 @@ class DeadbeatLaw(AxisController):
                 self._capture_offset(target, self.friction.holding_voltage(d), -d * self.friction.coulomb_n)
             else:
                 self._capture_offset(np.zeros(3), 0.0, 0.0)
-        # learned across moves (module docstring, 4.): the slide's static friction (N) and the bracket the pulses
-        # put it in (a force that did not break it away: below it; one that did: above), its Coulomb friction (N)
-        self.static_friction_n = self.slide.static_n
-        self.static_friction_bracket_n = (0.0, math.inf)
-        self.coulomb_friction_n = self.slide.coulomb_n
-        self.friction_seen = False
+        # learned across moves (module docstring, 4.): the slide with the pulses' friction, and the bracket they put
+        # its static friction in (N; a force that did not break it away: below it; one that did: above)
         self.pulse_slide = self.slide
+        self.static_friction_bracket_n = (0.0, math.inf)
         self._reset_law()
 
     # ------------------------------------------------------------------------------------------- state
@@ -299,6 +296,21 @@ class DeadbeatLaw(AxisController):
         u_fit = _CAPTURE_FIT * u_sat
         fits = all(-u_fit <= u <= u_fit for u in inputs) and all(d * om >= -om_eps for om in oms)
         return fits, inputs[0]
+
+    @property
+    def static_friction_n(self) -> float:
+        """The slide's static friction as the pulses learned it (N; the model's until they do)."""
+        return self.pulse_slide.static_n
+
+    @property
+    def coulomb_friction_n(self) -> float:
+        """The slide's Coulomb friction as the pulses learned it (N; the model's until they do)."""
+        return self.pulse_slide.coulomb_n
+
+    @property
+    def friction_seen(self) -> bool:
+        """A pulse has moved the slide (which bounded its static friction from above)."""
+        return self.static_friction_bracket_n[1] < math.inf
 
     @property
     def breakaway_voltage(self) -> float:
@@ -454,9 +466,8 @@ class DeadbeatLaw(AxisController):
 
     def _set_friction(self, static_n: float, coulomb_n: float) -> None:
         lo, hi = self.static_friction_bracket_n
-        self.static_friction_n = min(max(static_n, lo), hi)
-        self.coulomb_friction_n = min(coulomb_n, self.static_friction_n)
-        self.pulse_slide = self.slide.with_friction(self.static_friction_n, self.coulomb_friction_n)
+        static_n = min(max(static_n, lo), hi)
+        self.pulse_slide = self.slide.with_friction(static_n, min(coulomb_n, static_n))
 
     def _raise_breakaway(self, voltage: float | None = None) -> None:
         """A drive of ``voltage`` (V; None: the breakaway voltage) did not break the slide away: its static friction
@@ -495,7 +506,6 @@ class DeadbeatLaw(AxisController):
         fc0 = self.slide.coulomb_n
         fc = self.slide.coulomb_of_travel(profile, self.sample_period_s, moved, _COULOMB_SCALE_RANGE[0] * fc0,
                                           _COULOMB_SCALE_RANGE[1] * fc0)
-        self.friction_seen = True
         self._set_friction(fc * self.slide.static_n / fc0, fc)
 
     def _start_pulse(self, rest: float, error: float) -> LawCommand | None:
