@@ -412,13 +412,14 @@ def _overshoot_and_final(plant_axis, move_m: float, measured_velocity: bool) -> 
                                                         (1.2, 0.95, 0.5)])
 def test_braking_on_the_measured_velocity_overshoots_less_than_on_the_observers(mass, gain, friction, move_m):
     """Tables heavier, with a weaker drive and about half the model's friction: the observer's model-based velocity
-    lags the table's while it brakes. Braking on the measured velocity overshoots less than on the observer's
-    (0.6-0.9 of it on these tables; some still pass the 1 um goal: README, known limits) and ends within 0.1 um."""
+    lags the table's while it brakes. Braking on the measured velocity, on a surface scaled to the braking the
+    table shows, overshoots at most 0.6 times as much as on the observer's (0.2-0.5 here; 0.6-0.9 without the
+    scaling; one case, 1.11 um, still passes the 1 um goal: README, known limits) and ends within 0.1 um."""
     plant_axis = _scaled_friction(AXIS, friction, moving_mass_kg=mass * AXIS.moving_mass_kg,
                                   amplifier_gain=gain * AXIS.amplifier_gain)
     measured, final = _overshoot_and_final(plant_axis, move_m, True)
     observed, _ = _overshoot_and_final(plant_axis, move_m, False)
-    assert measured < 0.95 * observed and final <= 1e-7
+    assert measured < 0.6 * observed and final <= 1e-7
     if (mass, gain, friction, move_m) == (1.15, 0.95, 0.55, 1e-3):
         assert measured <= 1e-6 < observed             # the goal met only on the measured velocity
 
@@ -443,3 +444,30 @@ def test_what_the_pulses_learned_follows_a_slide_that_loosens():
         if i > 0:
             assert np.max(math.copysign(1.0, move) * (pos - target)) <= 1e-6
     assert ctrl.static_friction_n < 0.5 * 1.8 * AXIS.static_friction_n     # on its way down from the sticky slide's
+
+
+@pytest.mark.parametrize("mass", [1.25, 1.1, 0.8])
+def test_the_braking_the_law_measures_is_the_tables(mass):
+    """A table whose moving mass is ``mass`` times the model's, all its forces as modelled: every acceleration is
+    the model's times the ratio of the reflected inertias, so that is the share of the model's braking it shows.
+    Over a 1 mm move the law's measure of it (from the backward-difference velocity of the noisy measurements)
+    settles within 8 % of that ratio after three braking steps, its median within 2 %; a lighter table, which
+    brakes better than its model, leaves the surface on the model's braking (1)."""
+    plant_axis = dataclasses.replace(AXIS, moving_mass_kg=mass * AXIS.moving_mass_kg)
+    ratio = AXIS.reflected_inertia / plant_axis.reflected_inertia
+    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
+    plant = StictionPlant(plant_axis, 0.001)
+    ctrl.set_reference(0.002)
+    seen = []
+    for _ in range(400):
+        out = ctrl.update(plant.measure())
+        plant.step(out.voltage_applied)
+        if out.mode == Mode.APPROACH:
+            seen.append(ctrl.braking.value)
+    measured = [v for v in seen if v < 1.0]
+    if ratio >= 1.0:
+        assert not measured and seen
+        return
+    assert len(measured) >= 10
+    assert np.all(np.abs(np.array(measured[3:]) / ratio - 1.0) <= 0.08)
+    assert float(np.median(measured)) == pytest.approx(ratio, rel=0.02)

@@ -40,10 +40,13 @@ reduced model), so the first switching step carries the intermediate input of th
 later ones track the braking curve, correcting what the model got wrong with the headroom ``U - Ub`` (the brake
 margin, 50% by default: a plant 20% heavier and weaker than its model still stops in time). The error falls
 with the velocity; the law hands over to the deadbeat capture as soon as its 3-step sequence fits the
-saturation. Every quantity the loop needs (the rows above, ``tau``, ``v_F``) is computed at construction from
-the model, the saturation and the margin (cached per parameter set); a step costs a few microseconds of Python.
-Cost against optimality: braking at ``Ub`` instead of ``U`` (the LP bound brakes at ``U``), about 5% of a 5 mm
-move at 2.5 V.
+saturation. With a precise sensor the law gives the surface the measured speed, and the surface brakes on the
+share of the model's braking force the table has shown in this approach (:class:`BrakingAuthority`): a table
+heavier, weaker or freer than its model, which decelerates less for the same voltage, is braked earlier and harder
+before the margin runs out. Every quantity the loop needs (the rows above, ``tau``, ``v_F``) is computed at
+construction from the model, the saturation and the margin (cached per parameter set); a step costs a few
+microseconds of Python. Cost against optimality: braking at ``Ub`` instead of ``U`` (the LP bound brakes at
+``U``), about 5% of a 5 mm move at 2.5 V.
 
 **LpApproach** (law ``deadbeat_lp``, the reference): the receding-horizon minimum-time plan of
 :class:`~micropos_control.min_time.HorizonPlanner`, a linear program (HiGHS) on every step: the least N for which
@@ -97,12 +100,13 @@ class ApproachStrategy(ABC):
 
     @abstractmethod
     def step(self, x: np.ndarray, d: float, x_ss: np.ndarray, f: float, first: tuple[float, float],
-             error_m: float, moving: bool) -> ApproachStep | None:
+             error_m: float, moving: bool, authority: float = 1.0) -> ApproachStep | None:
         """The voltage of this step from the estimate ``x`` (3,), or None when the strategy finds no move.
 
         ``d`` +1/-1 the direction of the move, ``x_ss`` (3,) the capture's target, ``f`` (N) the known force,
         ``first`` (lo, hi) the bounds of this input (V), ``error_m`` = x* - r gamma (m), ``moving`` the observer's
-        verdict.
+        verdict, ``authority`` the share of the model's braking the table has shown (1: as the model; the surface
+        uses it, the LP plans on the model).
         """
 
 
@@ -185,10 +189,11 @@ class SurfaceApproach(ApproachStrategy):
     def __init__(self, constants: SurfaceConstants):
         self.k = constants
 
-    def g(self, s: float, e0: float, w0: float) -> tuple[float, float]:
-        """``(g(s), g'(s))`` for the one-step prediction ``e1 = e0 - b_e s``, ``w1 = w0 + b_w s`` (m, m/s, V)."""
+    def g(self, s: float, e0: float, w0: float, v_f: float | None = None) -> tuple[float, float]:
+        """``(g(s), g'(s))`` for the one-step prediction ``e1 = e0 - b_e s``, ``w1 = w0 + b_w s`` (m, m/s, V), on
+        the braking curve of ``v_f`` (m/s; default the model's ``v_F``)."""
         k = self.k
-        dist, slope = stopping_distance(w0 + k.b_w * s, k.tau, k.v_f)
+        dist, slope = stopping_distance(w0 + k.b_w * s, k.tau, k.v_f if v_f is None else v_f)
         return dist - (e0 - k.b_e * s), slope * k.b_w + k.b_e
 
     def predicted(self, x: np.ndarray, d: float, gamma_ref: float, f: float) -> tuple[float, float]:
@@ -199,12 +204,15 @@ class SurfaceApproach(ApproachStrategy):
         vel = k.row_w[0] * x0 + k.row_w[1] * x1 + k.row_w[2] * x2 + k.f_w * f
         return d * (k.r * gamma_ref - pos), d * vel
 
-    def solve(self, e0: float, w0: float, lo: float, hi: float) -> tuple[float, str]:
-        """The input ``s = d u`` in ``[lo, hi]`` (V) of the surface law for the prediction ``(e0, w0)``; and why."""
-        g_hi, dg_hi = self.g(hi, e0, w0)
+    def solve(self, e0: float, w0: float, lo: float, hi: float, authority: float = 1.0) -> tuple[float, str]:
+        """The input ``s = d u`` in ``[lo, hi]`` (V) of the surface law for the prediction ``(e0, w0)``; and why.
+        ``authority`` scales the braking force ``F`` of the surface (``v_F``): the share of the model's braking the
+        table showed (:class:`BrakingAuthority`)."""
+        v_f = self.k.v_f * authority
+        g_hi, dg_hi = self.g(hi, e0, w0, v_f)
         if g_hi <= 0.0:
             return hi, "full drive"
-        g_lo, _ = self.g(lo, e0, w0)
+        g_lo, _ = self.g(lo, e0, w0, v_f)
         if g_lo >= 0.0:
             return lo, "full braking: beyond the braking surface"
         # safeguarded Newton from the upper end of the bracket [lo, hi], g(lo) < 0 < g(hi)
@@ -217,28 +225,91 @@ class SurfaceApproach(ApproachStrategy):
                 s = nxt
                 break
             s = nxt
-            g_s, dg_s = self.g(s, e0, w0)
+            g_s, dg_s = self.g(s, e0, w0, v_f)
             if g_s > 0.0:
                 hi = s
             else:
                 lo = s
         return s, "on the braking surface"
 
-    def steps_to_go(self, e0: float, w0: float) -> int | None:
+    def steps_to_go(self, e0: float, w0: float, authority: float = 1.0) -> int | None:
         """Steps to the set-point from the state after this step, ``(e0, w0)`` (m, m/s), braking on the surface:
         the braking time in periods, this step and the 3-step capture (None when ``w0 <= 0``: not on its way)."""
         k = self.k
         if w0 <= 0.0:
             return None
-        t_stop = k.tau * math.log1p(w0 / k.v_f)
+        t_stop = k.tau * math.log1p(w0 / (k.v_f * authority))
         return int(math.ceil(t_stop / k.sample_period_s)) + 4
 
-    def step(self, x, d, x_ss, f, first, error_m, moving):
+    def step(self, x, d, x_ss, f, first, error_m, moving, authority=1.0):
         e0, w0 = self.predicted(x, d, float(x_ss[0]), f)
         lo, hi = (first[0], first[1]) if d > 0 else (-first[1], -first[0])
-        s, why = self.solve(e0, w0, lo, hi)
-        steps = self.steps_to_go(e0 - self.k.b_e * s, w0 + self.k.b_w * s) if s < hi else None
+        s, why = self.solve(e0, w0, lo, hi, authority)
+        steps = self.steps_to_go(e0 - self.k.b_e * s, w0 + self.k.b_w * s, authority) if s < hi else None
         return ApproachStep(d * s, steps, _MESSAGES[why])
+
+
+class BrakingAuthority:
+    """The share of the model's braking the table shows, measured over an approach's braking steps.
+
+    The surface brakes on the model's force ``F = k Ub + fc``; a table heavier, weaker or freer than its model
+    decelerates less for the same voltage, and the closed loop notices only once the margin ``U - Ub`` is spent.
+    Each step the law gives the measured speed towards the set-point ``w[k]`` (m/s: the backward difference of the
+    measurements, :class:`~micropos_control.deadbeat_law.DeadbeatLaw`) and the state and input it applied; the
+    model's one-step prediction of that speed is ``w^[k] = d (r Ad[1] x[k-1] + r Ed[1] f + r Bd[1] u[k-1])``. Over
+    the steps whose last two inputs both braked (the backward difference is exact under a constant deceleration)
+    and where the model predicted a deceleration, with the older steps weighted down by ``lambda = FORGET`` a step::
+
+        M <- lambda M + (w[k] - w[k-1]),   P <- lambda P + (w^[k] - w[k-1]),   rho = M / P in [RHO_MIN, 1]
+
+    once ``P`` reaches ``-MIN_PREDICTED_M_S`` (1 until then). The surface then brakes on ``rho F``
+    (:meth:`SurfaceApproach.solve`): earlier and harder, never later than on the model's. The share is not one
+    number over a braking: friction is a larger part of the braking at a lower voltage, so on a table freer than its
+    model it falls as the braking voltage does, and the forgetting follows it (with lambda = 1, the share measured
+    at full braking, the test table of 15 % more mass, 5 % less drive and 0.55 x friction overshot its 1 mm move by
+    1.02 um; with 0.8, by 0.60 um). A table that brakes better than its model keeps 1 (that costs time, never an
+    overshoot). Where only the inertia differs, every acceleration is the model's times the ratio of the inertias,
+    and so is rho (tests/test_control_laws.py).
+    """
+
+    RHO_MIN = 0.3
+    FORGET = 0.8
+    MIN_PREDICTED_M_S = 1e-3
+
+    def __init__(self, constants: SurfaceConstants):
+        self.k = constants
+        self.reset()
+
+    def reset(self) -> None:
+        """A new approach: nothing measured."""
+        self._measured = 0.0
+        self._predicted = 0.0
+        self._last: tuple[float, float] | None = None
+        self._braking = 0
+
+    @property
+    def value(self) -> float:
+        """rho (dimensionless, in [RHO_MIN, 1])."""
+        if self._predicted > -self.MIN_PREDICTED_M_S:
+            return 1.0
+        return min(1.0, max(self.RHO_MIN, self._measured / self._predicted))
+
+    def observe(self, w: float) -> None:
+        """The measured speed towards the set-point now (m/s), against the prediction of the last step."""
+        if self._last is not None and self._braking >= 2:
+            w_prev, w_hat = self._last
+            predicted = w_hat - w_prev
+            if predicted < 0.0:
+                self._predicted = self.FORGET * self._predicted + predicted
+                self._measured = self.FORGET * self._measured + w - w_prev
+
+    def applied(self, x: np.ndarray, d: float, f: float, u: float, w: float) -> None:
+        """This step's state (3,; its speed the measured ``w`` m/s), direction, known force (N) and input (V)."""
+        k = self.k
+        x0, x1, x2 = float(x[0]), float(x[1]), float(x[2])
+        w_hat = d * (k.row_w[0] * x0 + k.row_w[1] * x1 + k.row_w[2] * x2 + k.f_w * f + k.b_w * u)
+        self._last = (w, w_hat)
+        self._braking = self._braking + 1 if d * u < 0.0 else 0
 
 
 # ------------------------------------------------------------------------------------------------ LP
@@ -302,7 +373,7 @@ class LpApproach(ApproachStrategy):
             found = self.planner.min_steps(x, x_ss, u_plan, f, 0, first, lower=1, upper=cap)
         return found
 
-    def step(self, x, d, x_ss, f, first, error_m, moving):
+    def step(self, x, d, x_ss, f, first, error_m, moving, authority=1.0):
         found = self._plan_move(x, d, x_ss, f, first, self._horizon_cap(x, error_m))
         if found is None:
             self._horizon = None

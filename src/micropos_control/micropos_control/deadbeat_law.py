@@ -33,14 +33,17 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    position. With a precise sensor (LVDT) the approach brakes on the measured velocity, the backward difference
    ``(3 y[k] - 4 y[k-1] + y[k-2]) / (2 T)`` (exact under a constant acceleration, noise about 2.5 sigma / T): the
    observer's velocity comes from the model's forces and lags a table heavier, weaker or freer than its model by up
-   to 1 mm/s, which the braking surface would carry past the set-point. (An approach from rest over a few hundred
-   nanometres, braking at ``Ub`` above the breakaway voltage, ends with the table breaking away backwards, and the
-   observer, which sees the slide stick and break every step, follows it only loosely: a 60 nm limit cycle at
-   +-U.) The approach plans from rest with zero velocity when the observer says the table is at rest: its
-   sub-threshold velocity is sensor noise. A slide without static friction to break is captured from rest
-   directly. A table moving away from the set-point is first
-   stopped; an approach that has to do so a third time is hunting (the model is too far from the slide) and,
-   like one found stuck (8 measurements within 6 sensor sigmas), goes to 3.
+   to 1 mm/s, which the braking surface would carry past the set-point. On that velocity the surface also measures
+   the share of the model's braking the table shows, and brakes on it
+   (:class:`~micropos_control.approach.BrakingAuthority`): such a table decelerates less than the model for the same
+   voltage, and the margin alone ran out before it stopped (overshoots of 1.0-1.5 um on 100 um - 5 mm moves of the
+   drawn plants). (An approach from rest over a few hundred nanometres, braking at ``Ub`` above the breakaway
+   voltage, ends with the table breaking away backwards, and the observer, which sees the slide stick and break every
+   step, follows it only loosely: a 60 nm limit cycle at +-U.) The approach plans from rest with zero velocity when
+   the observer says the table is at rest: its sub-threshold velocity is sensor noise. A slide without static
+   friction to break is captured from rest directly. A table moving away from the set-point is first stopped; an
+   approach that has to do so a third time is hunting (the model is too far from the slide) and, like one found stuck
+   (8 measurements within 6 sensor sigmas), goes to 3.
 3. **HOLD** (settle, then hold): 0 V while the table comes to rest, then the mean of ``M`` measurements (``M``
    from the sensor noise) is its rest position. Inside the hold band (default 50 nm for an LVDT-class sensor) the
    law holds 0 V: the slide's static friction holds the table, no hunting. A drift beyond twice the band in HOLD
@@ -84,7 +87,14 @@ from operator import mul
 
 import numpy as np
 
-from micropos_control.approach import APPROACHES, ApproachStrategy, LpApproach, SurfaceApproach, surface_constants
+from micropos_control.approach import (
+    APPROACHES,
+    ApproachStrategy,
+    BrakingAuthority,
+    LpApproach,
+    SurfaceApproach,
+    surface_constants,
+)
 from micropos_control.friction_comp import SlideModel
 from micropos_control.interface import NOISY_SENSOR_SIGMA_M, AxisController, LawCommand, Mode
 from micropos_plant.params import AxisParams
@@ -189,6 +199,10 @@ class DeadbeatLaw(AxisController):
             self.approach = SurfaceApproach(surface_constants(self.model_params, self.sample_period_s,
                                                               self.saturation_v, self.brake_margin,
                                                               self.friction_compensation))
+        # braking on the measured velocity, the surface also measures how well the table brakes
+        self.braking: BrakingAuthority | None = None
+        if self.measured_velocity and isinstance(self.approach, SurfaceApproach):
+            self.braking = BrakingAuthority(self.approach.k)
         self.k = self.design.k[0].copy()
         # the capture's 3-step prediction in closed form (see _deadbeat_sequence): rows K Acl^j and (Acl^(j+1))_1
         a_cl = self.model.ad - self.model.bd @ self.k[None, :]
@@ -213,7 +227,7 @@ class DeadbeatLaw(AxisController):
     # ------------------------------------------------------------------------------------------- state
     def _reset_law(self) -> None:
         self._phase = _APPROACH
-        self.approach.reset()
+        self._reset_approach()
         self._capture_left = 0
         self._capture_target: tuple[np.ndarray, float, float] | None = None
         self._samples: deque[float] = deque(maxlen=self.settle_samples)
@@ -228,6 +242,12 @@ class DeadbeatLaw(AxisController):
         self._approach_from: float | None = None
         self._forget_reversals()
 
+    def _reset_approach(self) -> None:
+        """The approach starts again: its strategy and the braking it measured forget this one."""
+        self.approach.reset()
+        if self.braking is not None:
+            self.braking.reset()
+
     def _forget_reversals(self) -> None:
         """A new approach: no reversal braked yet, and this step is not one."""
         self._reversals = 0
@@ -239,7 +259,7 @@ class DeadbeatLaw(AxisController):
         self._phase = _APPROACH
         self._approach_steps = 0
         self._forget_reversals()
-        self.approach.reset()
+        self._reset_approach()
         self._queue = []
         self._samples.clear()
         self._pulse_from = None
@@ -383,9 +403,13 @@ class DeadbeatLaw(AxisController):
                 if self._reversals > _MAX_REVERSALS:
                     return self._enter_settle(f"hunting: {self._reversals} reversals in one approach")
             self._braking_back = True
-            self.approach.reset()
+            self._reset_approach()
             u_stop = -float(self.model.ad[1] @ x + self.model.ed[1, 0] * f) / float(self.model.bd[1, 0])
             return LawCommand(u_stop, Mode.APPROACH, "braking: moving away from the set-point")
+        authority = 1.0
+        if self.braking is not None and self.measured_velocity and moving:
+            self.braking.observe(d * r * float(x[1]))
+            authority = self.braking.value
         if not self.open_loop_final:
             fits, u0 = self._capture_fits(x_capture, x_ss, u_ss, f, d, om_eps)
             # from rest only where no pulse reaches (no static friction, say) and if its first input breaks away
@@ -403,9 +427,14 @@ class DeadbeatLaw(AxisController):
                 if cmd is not None:
                     return cmd
             return self._enter_settle("at rest near the set-point")
-        plan = self.approach.step(x, d, x_ss, f, first, error_m, moving)
+        plan = self.approach.step(x, d, x_ss, f, first, error_m, moving, authority)
         if plan is None:
             return LawCommand(d * u_sat, Mode.APPROACH, "no feasible plan: full drive towards the set-point")
+        if self.braking is not None:
+            if moving:
+                self.braking.applied(x, d, f, plan.voltage, d * r * float(x[1]))
+            else:
+                self.braking.reset()
         mode = Mode.APPROACH if moving else Mode.BREAKAWAY
         if self.open_loop_final and plan.steps is not None and plan.steps <= self.open_loop_steps:
             # noisy sensor, close to the target: finish this short plan open loop, then measure at rest
@@ -454,7 +483,7 @@ class DeadbeatLaw(AxisController):
         self._forget_reversals()
         self._samples.clear()
         self._settle_wait = 0
-        self.approach.reset()
+        self._reset_approach()
         return LawCommand(0.0, Mode.HOLD, f"settling: {why}" if why else "settling")
 
     def _pulse_reaches(self, error_m: float) -> bool:
@@ -549,7 +578,7 @@ class DeadbeatLaw(AxisController):
             self._settle_wait += 1
             if self._settle_wait > _MAX_SETTLE_WAIT:
                 self._phase = _APPROACH
-                self.approach.reset()
+                self._reset_approach()
                 self._pulse_from = None          # a travel that did not end is no measurement of the pulse
                 return self._approach(x)
             return LawCommand(0.0, Mode.HOLD, "waiting for the table to stop")
@@ -577,7 +606,7 @@ class DeadbeatLaw(AxisController):
                 return cmd
         # too far for a pulse (or no friction model): plan from rest
         self._phase = _APPROACH
-        self.approach.reset()
+        self._reset_approach()
         return self._approach(np.array([rest / r, 0.0, float(x[2])]))
 
 
