@@ -471,3 +471,47 @@ def test_the_braking_the_law_measures_is_the_tables(mass):
     assert len(measured) >= 10
     assert np.all(np.abs(np.array(measured[3:]) / ratio - 1.0) <= 0.08)
     assert float(np.median(measured)) == pytest.approx(ratio, rel=0.02)
+
+
+@pytest.mark.parametrize(("scale", "ratio", "volts"),
+                         [(0.55, 0.7, 1.4), (0.55, 0.8, 2.5), (1.0, 0.9, 1.5), (1.6, 0.65, 2.3), (1.8, 0.65, 2.5)])
+def test_the_coulomb_friction_a_first_period_measures_is_the_slides(scale, ratio, volts):
+    """One period on this file's fine-step slide (the current's lag and the breakaway included): the Coulomb
+    friction the reduced model reads from the travel at the period's end, allowing for the start's delay (the
+    current's lag and the rise to the model's static friction), is the slide's to 10 %, and closer than read without
+    the delay (which reads it 6-28 % high)."""
+    from micropos_control.friction_comp import SlideModel
+
+    plant_axis = _scaled_friction(AXIS, scale, ratio)
+    plant = StictionPlant(plant_axis, 0.002)
+    plant.step(volts)
+    travel = plant.position - 0.002
+    slide = SlideModel.from_axis(AXIS)
+    delay = slide.breakaway_delay(volts, AXIS.inductance_h / AXIS.resistance_ohm, T)
+    fc_true = plant_axis.coulomb_friction_n
+    fc = slide.coulomb_of_first_period(volts, T, travel, delay)
+    fc_no_delay = slide.coulomb_of_first_period(volts, T, travel)
+    assert fc == pytest.approx(fc_true, rel=0.10)
+    assert abs(fc - fc_true) < abs(fc_no_delay - fc_true)
+
+
+@pytest.mark.parametrize("move_m", [1e-6, -1e-6])
+@pytest.mark.parametrize(("scale", "ratio"), [(1.8, 0.65), (1.5, 0.8), (1.0, 0.8), (0.55, 0.7), (0.5, 0.9)])
+def test_a_one_um_move_settles_within_the_goal_on_a_slide_unlike_its_model(scale, ratio, move_m):
+    """1 um from rest on slides with half to 1.8 times the model's friction: the first period breaks away a slide
+    twice as sticky as the model, the second is sized on what the first moved, and the move settles within 0.1 um
+    in at most 1.3 times the slide's own LP minimum-time bound (min_time, on that slide), without a 1 um overshoot
+    and at rest. The law before (one pulse sized on the model's static friction) fails 8 of these 10: on the
+    stickier slides its pulse did not break away, and the move took 24-32 ms against a 3 ms bound."""
+    plant_axis = _scaled_friction(AXIS, scale, ratio)
+    bound = min_time_bound(discretise(plant_axis, T), move_m, 2.5, plant_axis.coulomb_friction_n).time_s
+    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
+    plant = StictionPlant(plant_axis, 0.002)
+    target = 0.002 + move_m
+    ctrl.set_reference(target)
+    volts, pos, _, _ = run_closed_loop(ctrl, plant, 200)
+    outside = np.nonzero(np.abs(pos - target) > 1e-7)[0]
+    settle_s = (outside[-1] + 1) * T if len(outside) else 0.0
+    assert settle_s <= 1.3 * bound
+    assert np.max(math.copysign(1.0, move_m) * (pos - target)) <= 1e-6
+    assert np.all(volts[-100:] == 0.0) and np.ptp(pos[-100:]) == 0.0

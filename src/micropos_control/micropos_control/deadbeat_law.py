@@ -59,7 +59,18 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    whose lower end loses a tenth with each pulse that moved the table (a slide may loosen).
    The breakaway voltage follows, ``(1 + margin) fs / (N/V)``. Until a pulse has moved the slide, a pulse is sized
    for a slide with half the model's Coulomb friction: on a stickier one it falls short and the
-   next, sized on what it measured, finishes the move. Where the breakaway voltage lies near the saturation, the
+   next, sized on what it measured, finishes the move. With a precise sensor, such a first pulse is closed after
+   its first period instead, where that can be done: its first period is high enough to break away a slide twice
+   as sticky as the model (``_FIRST_PERIOD_STATIC_SCALE``; the bench's plants reach 1.9 times the model's
+   breakaway voltage, and a cautious pulse that does not break away costs 10-30 ms on a 1 um move whose bound is
+   3-5 ms), yet low enough that on a slide with half the model's Coulomb friction braking in the second period
+   still stops the table on the set-point. The travel ``x1`` the first period measured gives ``fc`` in closed form
+   (``SlideModel.coulomb_of_first_period``, allowing for the start's delay: the current's lag ``La / Ra`` and the
+   force's rise to ``fs``, ``SlideModel.breakaway_delay``), and the second period's voltage is the one whose
+   travel, on the slide with that ``fc``, ends on the set-point (bisection on ``SlideModel.profile_travel``). It
+   brakes at most as hard as stops the table at the period's end (or as the Coulomb force): harder, a table that
+   stopped within the period would break away backwards. A first period that did not move the table raises ``fs``
+   as any pulse does. Where the breakaway voltage lies near the saturation, the
    amplitude has no room and one more period multiplies the travel: the periods after the first are then lowered
    to reach the distance (``design_pulse_profile``). Where even the least pulse (one period at the breakaway
    voltage) would go past the band on the far side, the pulse aims that least move beyond the set-point, and the
@@ -104,6 +115,7 @@ _CAPTURE = "capture"
 _SETTLE = "settle"
 _HOLD = "hold"
 _PULSE = "pulse"
+_SECOND_PERIOD = "second_period"
 _OPEN_LOOP = "open_loop"
 
 #: periods to wait for a sliding table to stick before planning again from where it is
@@ -128,6 +140,8 @@ _STATIONARY_SAMPLES = 8
 _MAX_REVERSALS = 2
 #: the share of U the capture's predicted inputs may use: it runs open to the model's error for 3 steps
 _CAPTURE_FIT = 0.9
+#: the static friction (over the model's) a first pulse's first period breaks away, where its second can stop it
+_FIRST_PERIOD_STATIC_SCALE = 2.0
 
 
 class DeadbeatLaw(AxisController):
@@ -235,6 +249,7 @@ class DeadbeatLaw(AxisController):
         self._queue: list[tuple[float, Mode, str]] = []
         self._pulse_from: float | None = None
         self._pulse_profile: list[float] = []
+        self._pulse_error: float | None = None
         self._recent: deque[float] = deque(maxlen=_STATIONARY_SAMPLES)
         self._band = self.hold_band_m
         self._pulses = 0
@@ -263,6 +278,7 @@ class DeadbeatLaw(AxisController):
         self._queue = []
         self._samples.clear()
         self._pulse_from = None
+        self._pulse_error = None
 
     # ------------------------------------------------------------------------------------------- helpers
     def _targets(self, d: float) -> tuple[np.ndarray, float, float]:
@@ -358,6 +374,8 @@ class DeadbeatLaw(AxisController):
             return self._capture(x_hat)
         if self._phase in (_PULSE, _OPEN_LOOP):
             return self._from_queue()
+        if self._phase == _SECOND_PERIOD:
+            return self._second_period(measured_position_m)
         if self._phase in (_SETTLE, _HOLD):
             return self._settle_or_hold(x_hat, measured_position_m)
         return self._approach(x_hat)
@@ -475,8 +493,55 @@ class DeadbeatLaw(AxisController):
     def _from_queue(self) -> LawCommand:
         u, mode, message = self._queue.pop(0)
         if not self._queue:
-            self._enter_settle(None)
+            if self._phase == _PULSE and self._pulse_error is not None:
+                self._phase = _SECOND_PERIOD
+            else:
+                self._enter_settle(None)
         return LawCommand(u, mode, message)
+
+    def _second_period(self, meas: float) -> LawCommand:
+        """The second period of a first pulse (module docstring, 4.), from what its first moved the table."""
+        error, self._pulse_error = self._pulse_error, None
+        first = self._pulse_profile[0]
+        d = 1.0 if first > 0 else -1.0
+        moved = d * (meas - self._pulse_from)
+        if moved < 6.0 * self.sensor_sigma_m:
+            return self._enter_settle("the first period did not break the slide away")
+        fc0 = self.slide.coulomb_n
+        lag = self.model_params.inductance_h / self.model_params.resistance_ohm
+        delay = self.pulse_slide.breakaway_delay(first, lag, self.sample_period_s)
+        fc = self.slide.coulomb_of_first_period(first, self.sample_period_s, moved, delay)
+        fc = min(max(fc, _COULOMB_SCALE_RANGE[0] * fc0), _COULOMB_SCALE_RANGE[1] * fc0,
+                 self.slide.force_per_volt * abs(first))
+        slide = self.slide.with_friction(self.slide.force_per_volt * abs(first) * (1.0 - 1e-9), fc)
+        target = abs(error)
+        u_sat = self.saturation_v
+        # the table must not stop within the period under a braking that breaks it away backwards: brake at most as
+        # hard as stops it at the period's end, or as the Coulomb force (less than fs: it cannot break it away)
+        k, c, m = slide.force_per_volt, slide.damping_n_s_per_m, slide.mass_kg
+        keep = math.exp(-self.sample_period_s * c / m)
+        v1 = slide.first_period(first, self.sample_period_s)[1]
+        stop_at_end = (fc - c * v1 * keep / (1.0 - keep)) / k          # V, in the direction of the move
+        u_brake = min(u_sat, max(fc / k, -stop_at_end))
+        def travel(u2: float) -> float:
+            return abs(slide.profile_travel([first, d * u2], self.sample_period_s))
+        if travel(u_sat) <= target:
+            u2 = u_sat
+        elif travel(-u_brake) >= target:
+            u2 = -u_brake
+        else:
+            lo, hi = -u_brake, u_sat
+            for _ in range(40):
+                mid = 0.5 * (lo + hi)
+                if travel(mid) < target:
+                    lo = mid
+                else:
+                    hi = mid
+            u2 = 0.5 * (lo + hi)
+        self._pulse_profile.append(d * u2)
+        self._enter_settle(None)
+        return LawCommand(d * u2, Mode.BREAKAWAY, f"breakaway pulse: second period {d * u2:+.3f} V after "
+                                                   f"{moved * 1e9:.0f} nm")
 
     def _enter_settle(self, why: str | None) -> LawCommand:
         self._phase = _SETTLE
@@ -537,6 +602,32 @@ class DeadbeatLaw(AxisController):
                                           _COULOMB_SCALE_RANGE[1] * fc0)
         self._set_friction(fc * self.slide.static_n / fc0, fc)
 
+    def _robust_first_period(self, error: float, free: SlideModel, designed: float) -> float | None:
+        """The first period (V, signed) of a first pulse that breaks away a slide _FIRST_PERIOD_STATIC_SCALE times
+        as sticky as the model, as long as on the ``free`` slide the second period, braking at U, still stops the
+        table within ``error`` (m); None where that leaves no more than the ``designed`` amplitude (V)."""
+        k = self.slide.force_per_volt
+        u_sat = self.saturation_v
+        wanted = min(u_sat, (1.0 + self.breakaway_margin) * _FIRST_PERIOD_STATIC_SCALE * self.static_friction_n / k)
+        if wanted <= designed:
+            return None
+        d = 1.0 if error > 0 else -1.0
+        target = abs(error)
+        def travel(u1: float) -> float:
+            return abs(free.profile_travel([d * u1, -d * u_sat], self.sample_period_s))
+        if travel(designed) > target:
+            return None
+        if travel(wanted) <= target:
+            return d * wanted
+        lo, hi = designed, wanted
+        for _ in range(30):
+            mid = 0.5 * (lo + hi)
+            if travel(mid) <= target:
+                lo = mid
+            else:
+                hi = mid
+        return d * lo if lo > designed * 1.02 else None
+
     def _start_pulse(self, rest: float, error: float) -> LawCommand | None:
         """A breakaway pulse from the rest position ``rest`` (m) for the ``error`` (m); None if none reaches it.
 
@@ -557,6 +648,12 @@ class DeadbeatLaw(AxisController):
                                            _MAX_PULSE_STEPS)
         if pulse is None:
             return None
+        self._pulse_error = None
+        if not self.friction_seen and self.measured_velocity:
+            first = self._robust_first_period(error, slide, abs(pulse[0]))
+            if first is not None:
+                pulse = [first]
+                self._pulse_error = error
         self._pulses += 1
         if self._pulses % _PULSES_PER_WIDENING == 0:
             # the slide does not allow this band (friction unlike the model's): accept a wider one

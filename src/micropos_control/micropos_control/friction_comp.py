@@ -170,23 +170,65 @@ class SlideModel:
             x2 = tau * v1
         return math.copysign(x1 + x2, voltage)
 
+    def first_period(self, voltage: float, period_s: float) -> tuple[float, float]:
+        """``(x1, v1)``: distance (m) and speed (m/s), both in the direction of ``voltage``, of a table at rest after
+        one period of ``voltage`` (V): ``v1 = v_inf (1 - e^{-T/tau})``, ``x1 = v_inf (T - tau (1 - e^{-T/tau}))``,
+        ``v_inf = (k |u| - fc) / c`` (zero if it cannot break the slide away). Both are proportional to the net force
+        ``k |u| - fc``, so ``v1 / x1`` is the model's whatever its friction."""
+        drive = self.force_per_volt * abs(voltage)
+        if drive <= self.static_n or period_s <= 0.0:
+            return 0.0, 0.0
+        c, tau = self.damping_n_s_per_m, self.mass_kg / self.damping_n_s_per_m
+        decay = -math.expm1(-period_s / tau)
+        v_inf = (drive - self.coulomb_n) / c
+        return v_inf * (period_s - tau * decay), v_inf * decay
+
+    def coulomb_of_first_period(self, voltage: float, period_s: float, travel_m: float,
+                                delay_s: float = 0.0) -> float:
+        """The Coulomb friction (N) for which :meth:`first_period` of ``voltage`` travels ``|travel_m|`` (m) in
+        ``T' = T - delay_s``, on a slide that broke away: ``fc = k |u| - c |x1| / (T' - tau (1 - e^{-T'/tau}))``
+        (may be negative or above the drive for a measurement the model cannot explain; the caller bounds it).
+
+        ``delay_s`` (s) is what this current-algebraic model leaves out of a start from rest: the current's lag
+        ``tau_e = La / Ra`` (the force follows the voltage step about ``tau_e`` late) and the time the rising force
+        takes to reach the static friction, ``tau_e ln(F / (F - fs))`` (:meth:`breakaway_delay`). Left out, they
+        read a first period's travel 5-7 % short as a Coulomb friction about 7 % high."""
+        c, tau = self.damping_n_s_per_m, self.mass_kg / self.damping_n_s_per_m
+        t = period_s - delay_s
+        decay = -math.expm1(-t / tau)
+        return self.force_per_volt * abs(voltage) - c * abs(travel_m) / (t - tau * decay)
+
+    def breakaway_delay(self, voltage: float, current_lag_s: float, period_s: float) -> float:
+        """Time (s) by which a table at rest starts late under a voltage step ``voltage`` (V), against this
+        current-algebraic model: ``tau_e (1 + ln(F / (F - fs)))``, ``F = k |u|``, with the current's lag
+        ``tau_e = current_lag_s`` (La / Ra); at most a quarter period (near the breakaway the log grows without
+        bound: the slide barely breaks away and the travel says little)."""
+        drive = self.force_per_volt * abs(voltage)
+        if drive <= self.static_n:
+            return 0.25 * period_s
+        return min(0.25 * period_s, current_lag_s * (1.0 + math.log(drive / (drive - self.static_n))))
+
     def profile_travel(self, voltages, period_s: float) -> float:
         """Distance (m, signed like ``voltages[0]``) a table at rest travels under ``voltages`` (V, one per period,
-        all of the first one's sign or 0, none above it in size), then 0 V until it sticks.
+        none above the first in size; the later ones may brake, against the first's sign), then 0 V until it
+        sticks.
 
-        Zero if the first cannot break the slide away. Per period of drive ``F = k |u|`` the sliding table follows
-        ``v(t) = v_inf + (v0 - v_inf) e^{-t/tau}``, ``v_inf = (F - fc) / c``; where ``F < fc`` it may stop within the
-        period and then stays stuck (``F < fc <= fs``); the coast after the last period is :meth:`pulse_travel`'s.
-        A constant profile travels as far as :meth:`pulse_travel` of the same length.
+        Zero if the first cannot break the slide away. Per period of drive ``F = k u sign(u[0])`` the sliding table
+        follows ``v(t) = v_inf + (v0 - v_inf) e^{-t/tau}``, ``v_inf = (F - fc) / c``; where ``F < fc`` it may stop
+        within the period and then stays stuck (a braking drive that would break it away backwards is taken to hold
+        it: the designs here brake a table to rest, not beyond); the coast after the last period is
+        :meth:`pulse_travel`'s. A constant profile travels as far as :meth:`pulse_travel` of the same length.
         """
         if not len(voltages) or self.force_per_volt * abs(voltages[0]) <= self.static_n or period_s <= 0.0:
             return 0.0
         c, tau = self.damping_n_s_per_m, self.mass_kg / self.damping_n_s_per_m
         decay = -math.expm1(-period_s / tau)
+        sign = 1.0 if voltages[0] > 0 else -1.0
         v = x = 0.0
         for u in voltages:
-            v_inf = (self.force_per_volt * abs(u) - self.coulomb_n) / c
-            if v <= 0.0 and self.force_per_volt * abs(u) <= self.static_n and x > 0.0:
+            drive = self.force_per_volt * u * sign
+            v_inf = (drive - self.coulomb_n) / c
+            if v <= 0.0 and drive <= self.static_n and x > 0.0:
                 continue                                        # stuck again, and this drive cannot break it away
             v_end = v_inf + (v - v_inf) * (1.0 - decay)
             if v_end < 0.0:                                     # it stops within the period
