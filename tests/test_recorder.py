@@ -262,7 +262,8 @@ def test_sigkill_mid_run_then_repair_recovers_a_prefix_of_every_topic(ros, launc
 
 
 def test_lost_messages_are_counted_reported_and_written_down(ros, launch_node, tmp_path):
-    """A recorder with a one-deep queue cannot keep up with a burst: what it lost is said, to the message."""
+    """A recorder with a one-deep queue cannot keep up with a burst: what it lost is said to the message in the bag
+    and in the log at close, and on /diagnostics as the count grows."""
     from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     from rclpy.serialization import deserialize_message
@@ -294,7 +295,6 @@ def test_lost_messages_are_counted_reported_and_written_down(ros, launch_node, t
         return found[-1] if found else None
 
     assert ros.spin_until(lambda: lost_status() is not None, 10.0), recorder.output()
-    ros.spin_for(2.0)  # the last report (once a second) follows the end of the burst
     assert recorder.stop(signal.SIGTERM) == 0, recorder.output()  # SIGTERM finishes the bag as SIGINT does
     status = lost_status()
     assert status.level == DiagnosticStatus.ERROR
@@ -312,7 +312,11 @@ def test_lost_messages_are_counted_reported_and_written_down(ros, launch_node, t
     assert first <= 2
     assert len(messages) + lost == published - first + 1
     assert deserialize_message(messages[-1].data, String).data == f"burst {burst - 1}"  # keep-last keeps the newest
-    assert int(re.search(r"(\d+) messages lost", status.message).group(1)) == lost
+    # /diagnostics says the count as it grows (at most once a second: the last report may precede the last
+    # losses, on a loaded machine by seconds); the log at close says the final count
+    reported = [int(re.search(r"(\d+) messages lost", s.message).group(1)) for s in statuses
+                if s.name == "recorder: messages lost"]
+    assert reported == sorted(reported) and 0 < reported[-1] <= lost
     assert f"{lost} messages lost" in recorder.output()
 
 
