@@ -450,13 +450,13 @@ def test_what_the_pulses_learned_follows_a_slide_that_loosens():
 def test_the_braking_the_law_measures_is_the_tables(mass):
     """A table whose moving mass is ``mass`` times the model's, all its forces as modelled: every acceleration is
     the model's times the ratio of the reflected inertias, so that is the share of the model's braking it shows.
-    Over a 1 mm move the law's measure of it (from the backward-difference velocity of the noisy measurements)
-    settles within 8 % of that ratio after three braking steps, its median within 2 %; a lighter table, which
-    brakes better than its model, leaves the surface on the model's braking (1)."""
+    Over a 1 mm move the law's measure of it (from the backward-difference velocity of measurements with 5 nm of
+    noise in 10 nm steps) settles within 8 % of that ratio after three braking steps, its median within 2 %; a
+    lighter table, which brakes better than its model, leaves the surface on the model's braking (1)."""
     plant_axis = dataclasses.replace(AXIS, moving_mass_kg=mass * AXIS.moving_mass_kg)
     ratio = AXIS.reflected_inertia / plant_axis.reflected_inertia
     ctrl = make_controller("deadbeat", AXIS, T, 2.5)
-    plant = StictionPlant(plant_axis, 0.001)
+    plant = StictionPlant(plant_axis, 0.001, noise_m=5e-9)
     ctrl.set_reference(0.002)
     seen = []
     for _ in range(400):
@@ -502,7 +502,7 @@ def test_a_one_um_move_settles_within_the_goal_on_a_slide_unlike_its_model(scale
     twice as sticky as the model, the second is sized on what the first moved, and the move settles within 0.1 um
     in at most 1.3 times the slide's own LP minimum-time bound (min_time, on that slide), without a 1 um overshoot
     and at rest. The law before (one pulse sized on the model's static friction) fails 8 of these 10: on the
-    stickier slides its pulse did not break away, and the move took 24-32 ms against a 3 ms bound."""
+    stickier slides its pulse did not break away (24-32 ms against a 3 ms bound), and on the freest it fell short."""
     plant_axis = _scaled_friction(AXIS, scale, ratio)
     bound = min_time_bound(discretise(plant_axis, T), move_m, 2.5, plant_axis.coulomb_friction_n).time_s
     ctrl = make_controller("deadbeat", AXIS, T, 2.5)
@@ -514,4 +514,26 @@ def test_a_one_um_move_settles_within_the_goal_on_a_slide_unlike_its_model(scale
     settle_s = (outside[-1] + 1) * T if len(outside) else 0.0
     assert settle_s <= 1.3 * bound
     assert np.max(math.copysign(1.0, move_m) * (pos - target)) <= 1e-6
+    assert np.all(volts[-100:] == 0.0) and np.ptp(pos[-100:]) == 0.0
+
+
+@pytest.mark.parametrize("move_m", [5e-7, -7e-7])
+@pytest.mark.parametrize(("scale", "ratio"), [(0.5, 0.9), (0.75, 0.6), (1.0, 0.4), (1.0, 0.6), (1.25, 0.8)])
+def test_a_sub_um_move_on_a_freer_slide_is_not_thrown_past_its_set_point(scale, ratio, move_m):
+    """0.5-0.7 um from rest on slides with down to half the model's Coulomb friction: the closed first pulse's first
+    period is capped where its second, braking no harder than it may without breaking the table away backwards,
+    still stops the table on the set-point. The move settles within 0.1 um within 1.3 times that slide's LP
+    minimum-time bound of a 1 um move (a shorter move needs no longer), and ends at rest. With the first period
+    sized on braking at U (a review finding), 5 of these 10 fail: the table sticks past the set-point."""
+    plant_axis = _scaled_friction(AXIS, scale, ratio)
+    bound = min_time_bound(discretise(plant_axis, T), math.copysign(1e-6, move_m), 2.5,
+                           plant_axis.coulomb_friction_n).time_s
+    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
+    plant = StictionPlant(plant_axis, 0.002)
+    target = 0.002 + move_m
+    ctrl.set_reference(target)
+    volts, pos, _, _ = run_closed_loop(ctrl, plant, 200)
+    outside = np.nonzero(np.abs(pos - target) > 1e-7)[0]
+    settle_s = (outside[-1] + 1) * T if len(outside) else 0.0
+    assert settle_s <= 1.3 * bound
     assert np.all(volts[-100:] == 0.0) and np.ptp(pos[-100:]) == 0.0

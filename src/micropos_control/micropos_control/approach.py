@@ -257,8 +257,9 @@ class BrakingAuthority:
     Each step the law gives the measured speed towards the set-point ``w[k]`` (m/s: the backward difference of the
     measurements, :class:`~micropos_control.deadbeat_law.DeadbeatLaw`) and the state and input it applied; the
     model's one-step prediction of that speed is ``w^[k] = d (r Ad[1] x[k-1] + r Ed[1] f + r Bd[1] u[k-1])``. Over
-    the steps whose last two inputs both braked (the backward difference is exact under a constant deceleration)
-    and where the model predicted a deceleration, with the older steps weighted down by ``lambda = FORGET`` a step::
+    the steps whose last two inputs both braked (the backward difference, exact under a constant deceleration, then
+    spans braking but for the first of its three samples) and where the model predicted a deceleration, with the
+    older steps weighted down by ``lambda = FORGET`` a step::
 
         M <- lambda M + (w[k] - w[k-1]),   P <- lambda P + (w^[k] - w[k-1]),   rho = M / P in [RHO_MIN, 1]
 

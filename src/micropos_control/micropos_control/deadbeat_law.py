@@ -59,18 +59,18 @@ feed-forward; without friction compensation ``f = 0``, ``x_ss = [gamma*, 0, 0]``
    whose lower end loses a tenth with each pulse that moved the table (a slide may loosen).
    The breakaway voltage follows, ``(1 + margin) fs / (N/V)``. Until a pulse has moved the slide, a pulse is sized
    for a slide with half the model's Coulomb friction: on a stickier one it falls short and the
-   next, sized on what it measured, finishes the move. With a precise sensor, such a first pulse is closed after
-   its first period instead, where that can be done: its first period is high enough to break away a slide twice
-   as sticky as the model (``_FIRST_PERIOD_STATIC_SCALE``; the bench's plants reach 1.9 times the model's
-   breakaway voltage, and a cautious pulse that does not break away costs 10-30 ms on a 1 um move whose bound is
-   3-5 ms), yet low enough that on a slide with half the model's Coulomb friction braking in the second period
-   still stops the table on the set-point. The travel ``x1`` the first period measured gives ``fc`` in closed form
-   (``SlideModel.coulomb_of_first_period``, allowing for the start's delay: the current's lag ``La / Ra`` and the
-   force's rise to ``fs``, ``SlideModel.breakaway_delay``), and the second period's voltage is the one whose
+   next, sized on what it measured, finishes the move. With a precise sensor, such a first pulse is closed after its
+   first period instead, where that can be done: its first period is high enough to break away a slide twice as
+   sticky as the model (``_FIRST_PERIOD_STATIC_SCALE``; the bench's plants reach 1.9 times the model's breakaway
+   voltage, and a cautious pulse that does not break away costs 10-30 ms on a 1 um move whose bound is 3-5 ms), yet
+   low enough that on a slide with half the model's Coulomb friction the second period, braking as hard as it may
+   (below), still stops the table on the set-point. The travel ``x1`` the first period measured gives ``fc`` in
+   closed form (``SlideModel.coulomb_of_first_period``, allowing for the start's delay: the current's lag ``La / Ra``
+   and the force's rise to ``fs``, ``SlideModel.breakaway_delay``), and the second period's voltage is the one whose
    travel, on the slide with that ``fc``, ends on the set-point (bisection on ``SlideModel.profile_travel``). It
    brakes at most as hard as stops the table at the period's end (or as the Coulomb force): harder, a table that
-   stopped within the period would break away backwards. A first period that did not move the table raises ``fs``
-   as any pulse does. Where the breakaway voltage lies near the saturation, the
+   stopped within the period would break away backwards. A first period that did not move the table raises ``fs`` as
+   any pulse does. Where the breakaway voltage lies near the saturation, the
    amplitude has no room and one more period multiplies the travel: the periods after the first are then lowered
    to reach the distance (``design_pulse_profile``). Where even the least pulse (one period at the breakaway
    voltage) would go past the band on the far side, the pulse aims that least move beyond the set-point, and the
@@ -506,7 +506,7 @@ class DeadbeatLaw(AxisController):
         d = 1.0 if first > 0 else -1.0
         moved = d * (meas - self._pulse_from)
         if moved < 6.0 * self.sensor_sigma_m:
-            return self._enter_settle("the first period did not break the slide away")
+            return self._enter_settle("the first period moved the table less than 6 sensor sigmas")
         fc0 = self.slide.coulomb_n
         lag = self.model_params.inductance_h / self.model_params.resistance_ohm
         delay = self.pulse_slide.breakaway_delay(first, lag, self.sample_period_s)
@@ -516,13 +516,7 @@ class DeadbeatLaw(AxisController):
         slide = self.slide.with_friction(self.slide.force_per_volt * abs(first) * (1.0 - 1e-9), fc)
         target = abs(error)
         u_sat = self.saturation_v
-        # the table must not stop within the period under a braking that breaks it away backwards: brake at most as
-        # hard as stops it at the period's end, or as the Coulomb force (less than fs: it cannot break it away)
-        k, c, m = slide.force_per_volt, slide.damping_n_s_per_m, slide.mass_kg
-        keep = math.exp(-self.sample_period_s * c / m)
-        v1 = slide.first_period(first, self.sample_period_s)[1]
-        stop_at_end = (fc - c * v1 * keep / (1.0 - keep)) / k          # V, in the direction of the move
-        u_brake = min(u_sat, max(fc / k, -stop_at_end))
+        u_brake = self._second_period_braking(slide, first)
         def travel(u2: float) -> float:
             return abs(slide.profile_travel([first, d * u2], self.sample_period_s))
         if travel(u_sat) <= target:
@@ -602,10 +596,23 @@ class DeadbeatLaw(AxisController):
                                           _COULOMB_SCALE_RANGE[1] * fc0)
         self._set_friction(fc * self.slide.static_n / fc0, fc)
 
+    def _second_period_braking(self, slide: SlideModel, first: float) -> float:
+        """The hardest braking (V, > 0) the second period of a first pulse may apply on ``slide`` after a first period
+        of ``first`` (V): a table that stopped within the period under a braking above its static friction would
+        break away backwards, so at most the braking that stops it at the period's end,
+        ``(fc - c v1 e^{-T/tau} / (1 - e^{-T/tau})) / k`` (``v1`` the speed after the first period), or, if more, the
+        Coulomb force's voltage ``fc / k`` (below fs: it cannot break the table away); at most U."""
+        k, c, m = slide.force_per_volt, slide.damping_n_s_per_m, slide.mass_kg
+        lost = -math.expm1(-self.sample_period_s * c / m)              # 1 - e^{-T/tau}
+        v1 = slide.first_period(first, self.sample_period_s)[1]
+        stop_at_end = (slide.coulomb_n - c * v1 * (1.0 - lost) / lost) / k   # V, in the direction of the move
+        return min(self.saturation_v, max(slide.coulomb_n / k, -stop_at_end))
+
     def _robust_first_period(self, error: float, free: SlideModel, designed: float) -> float | None:
         """The first period (V, signed) of a first pulse that breaks away a slide _FIRST_PERIOD_STATIC_SCALE times
-        as sticky as the model, as long as on the ``free`` slide the second period, braking at U, still stops the
-        table within ``error`` (m); None where that leaves no more than the ``designed`` amplitude (V)."""
+        as sticky as the model, as long as on the ``free`` slide the second period, braking as hard as it may
+        (:meth:`_second_period_braking`), still stops the table within ``error`` (m); None where that leaves no more
+        than the ``designed`` amplitude (V)."""
         k = self.slide.force_per_volt
         u_sat = self.saturation_v
         wanted = min(u_sat, (1.0 + self.breakaway_margin) * _FIRST_PERIOD_STATIC_SCALE * self.static_friction_n / k)
@@ -614,7 +621,8 @@ class DeadbeatLaw(AxisController):
         d = 1.0 if error > 0 else -1.0
         target = abs(error)
         def travel(u1: float) -> float:
-            return abs(free.profile_travel([d * u1, -d * u_sat], self.sample_period_s))
+            braking = self._second_period_braking(free, u1)
+            return abs(free.profile_travel([d * u1, -d * braking], self.sample_period_s))
         if travel(designed) > target:
             return None
         if travel(wanted) <= target:

@@ -192,7 +192,8 @@ class SlideModel:
         ``delay_s`` (s) is what this current-algebraic model leaves out of a start from rest: the current's lag
         ``tau_e = La / Ra`` (the force follows the voltage step about ``tau_e`` late) and the time the rising force
         takes to reach the static friction, ``tau_e ln(F / (F - fs))`` (:meth:`breakaway_delay`). Left out, they
-        read a first period's travel 5-7 % short as a Coulomb friction about 7 % high."""
+        read a first period's travel, 5-7 % short, as a Coulomb friction 6-28 % high (the test's slides; 7 % on
+        the default plant's y at 2 V)."""
         c, tau = self.damping_n_s_per_m, self.mass_kg / self.damping_n_s_per_m
         t = period_s - delay_s
         decay = -math.expm1(-t / tau)
@@ -209,9 +210,8 @@ class SlideModel:
         return min(0.25 * period_s, current_lag_s * (1.0 + math.log(drive / (drive - self.static_n))))
 
     def profile_travel(self, voltages, period_s: float) -> float:
-        """Distance (m, signed like ``voltages[0]``) a table at rest travels under ``voltages`` (V, one per period,
-        none above the first in size; the later ones may brake, against the first's sign), then 0 V until it
-        sticks.
+        """Distance (m, signed like ``voltages[0]``) a table at rest travels under ``voltages`` (V, one per period;
+        the later ones drive in the first one's direction or brake against it), then 0 V until it sticks.
 
         Zero if the first cannot break the slide away. Per period of drive ``F = k u sign(u[0])`` the sliding table
         follows ``v(t) = v_inf + (v0 - v_inf) e^{-t/tau}``, ``v_inf = (F - fc) / c``; where ``F < fc`` it may stop
