@@ -495,6 +495,18 @@ def test_the_coulomb_friction_a_first_period_measures_is_the_slides(scale, ratio
     assert abs(fc - fc_true) < abs(fc_no_delay - fc_true)
 
 
+def _short_move_from_rest(plant_axis, move_m: float) -> tuple[np.ndarray, np.ndarray, float]:
+    """A move of ``move_m`` from rest at 2 mm on this file's fine-step slide under the default law on the model:
+    the voltages (V) and positions (m) of 200 steps, and the time (s) after which the table stays within 0.1 um."""
+    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
+    plant = StictionPlant(plant_axis, 0.002)
+    target = 0.002 + move_m
+    ctrl.set_reference(target)
+    volts, pos, _, _ = run_closed_loop(ctrl, plant, 200)
+    outside = np.nonzero(np.abs(pos - target) > 1e-7)[0]
+    return volts, pos, (outside[-1] + 1) * T if len(outside) else 0.0
+
+
 @pytest.mark.parametrize("move_m", [1e-6, -1e-6])
 @pytest.mark.parametrize(("scale", "ratio"), [(1.8, 0.65), (1.5, 0.8), (1.0, 0.8), (0.55, 0.7), (0.5, 0.9)])
 def test_a_one_um_move_settles_within_the_goal_on_a_slide_unlike_its_model(scale, ratio, move_m):
@@ -505,15 +517,9 @@ def test_a_one_um_move_settles_within_the_goal_on_a_slide_unlike_its_model(scale
     stickier slides its pulse did not break away (24-32 ms against a 3 ms bound), and on the freest it fell short."""
     plant_axis = _scaled_friction(AXIS, scale, ratio)
     bound = min_time_bound(discretise(plant_axis, T), move_m, 2.5, plant_axis.coulomb_friction_n).time_s
-    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
-    plant = StictionPlant(plant_axis, 0.002)
-    target = 0.002 + move_m
-    ctrl.set_reference(target)
-    volts, pos, _, _ = run_closed_loop(ctrl, plant, 200)
-    outside = np.nonzero(np.abs(pos - target) > 1e-7)[0]
-    settle_s = (outside[-1] + 1) * T if len(outside) else 0.0
+    volts, pos, settle_s = _short_move_from_rest(plant_axis, move_m)
     assert settle_s <= 1.3 * bound
-    assert np.max(math.copysign(1.0, move_m) * (pos - target)) <= 1e-6
+    assert np.max(math.copysign(1.0, move_m) * (pos - 0.002 - move_m)) <= 1e-6
     assert np.all(volts[-100:] == 0.0) and np.ptp(pos[-100:]) == 0.0
 
 
@@ -528,12 +534,6 @@ def test_a_sub_um_move_on_a_freer_slide_is_not_thrown_past_its_set_point(scale, 
     plant_axis = _scaled_friction(AXIS, scale, ratio)
     bound = min_time_bound(discretise(plant_axis, T), math.copysign(1e-6, move_m), 2.5,
                            plant_axis.coulomb_friction_n).time_s
-    ctrl = make_controller("deadbeat", AXIS, T, 2.5)
-    plant = StictionPlant(plant_axis, 0.002)
-    target = 0.002 + move_m
-    ctrl.set_reference(target)
-    volts, pos, _, _ = run_closed_loop(ctrl, plant, 200)
-    outside = np.nonzero(np.abs(pos - target) > 1e-7)[0]
-    settle_s = (outside[-1] + 1) * T if len(outside) else 0.0
+    volts, pos, settle_s = _short_move_from_rest(plant_axis, move_m)
     assert settle_s <= 1.3 * bound
     assert np.all(volts[-100:] == 0.0) and np.ptp(pos[-100:]) == 0.0
