@@ -106,7 +106,7 @@ from micropos_control.approach import (
     SurfaceApproach,
     surface_constants,
 )
-from micropos_control.friction_comp import SlideModel
+from micropos_control.friction_comp import SlideModel, bisect
 from micropos_control.interface import NOISY_SENSOR_SIGMA_M, AxisController, LawCommand, Mode
 from micropos_plant.params import AxisParams
 
@@ -425,9 +425,10 @@ class DeadbeatLaw(AxisController):
             u_stop = -float(self.model.ad[1] @ x + self.model.ed[1, 0] * f) / float(self.model.bd[1, 0])
             return LawCommand(u_stop, Mode.APPROACH, "braking: moving away from the set-point")
         authority = 1.0
-        if self.braking is not None and self.measured_velocity and moving:
-            self.braking.observe(d * r * float(x[1]))
-            authority = self.braking.value
+        braking = self.braking if self.measured_velocity else None
+        if braking is not None and moving:
+            braking.observe(d * r * float(x[1]))
+            authority = braking.value
         if not self.open_loop_final:
             fits, u0 = self._capture_fits(x_capture, x_ss, u_ss, f, d, om_eps)
             # from rest only where no pulse reaches (no static friction, say) and if its first input breaks away
@@ -448,11 +449,11 @@ class DeadbeatLaw(AxisController):
         plan = self.approach.step(x, d, x_ss, f, first, error_m, moving, authority)
         if plan is None:
             return LawCommand(d * u_sat, Mode.APPROACH, "no feasible plan: full drive towards the set-point")
-        if self.braking is not None:
+        if braking is not None:
             if moving:
-                self.braking.applied(x, d, f, plan.voltage, d * r * float(x[1]))
+                braking.applied(x, d, f, plan.voltage, d * r * float(x[1]))
             else:
-                self.braking.reset()
+                braking.reset()
         mode = Mode.APPROACH if moving else Mode.BREAKAWAY
         if self.open_loop_final and plan.steps is not None and plan.steps <= self.open_loop_steps:
             # noisy sensor, close to the target: finish this short plan open loop, then measure at rest
@@ -524,13 +525,7 @@ class DeadbeatLaw(AxisController):
         elif travel(-u_brake) >= target:
             u2 = -u_brake
         else:
-            lo, hi = -u_brake, u_sat
-            for _ in range(40):
-                mid = 0.5 * (lo + hi)
-                if travel(mid) < target:
-                    lo = mid
-                else:
-                    hi = mid
+            lo, hi = bisect(lambda mid: travel(mid) < target, -u_brake, u_sat, 40)
             u2 = 0.5 * (lo + hi)
         self._pulse_profile.append(d * u2)
         self._enter_settle(None)
@@ -604,7 +599,7 @@ class DeadbeatLaw(AxisController):
         Coulomb force's voltage ``fc / k`` (below fs: it cannot break the table away); at most U."""
         k, c, m = slide.force_per_volt, slide.damping_n_s_per_m, slide.mass_kg
         lost = -math.expm1(-self.sample_period_s * c / m)              # 1 - e^{-T/tau}
-        v1 = slide.first_period(first, self.sample_period_s)[1]
+        v1 = slide.from_rest(first, self.sample_period_s)[1]
         stop_at_end = (slide.coulomb_n - c * v1 * (1.0 - lost) / lost) / k   # V, in the direction of the move
         return min(self.saturation_v, max(slide.coulomb_n / k, -stop_at_end))
 
@@ -627,13 +622,7 @@ class DeadbeatLaw(AxisController):
             return None
         if travel(wanted) <= target:
             return d * wanted
-        lo, hi = designed, wanted
-        for _ in range(30):
-            mid = 0.5 * (lo + hi)
-            if travel(mid) <= target:
-                lo = mid
-            else:
-                hi = mid
+        lo, _ = bisect(lambda mid: travel(mid) <= target, designed, wanted, 30)
         return d * lo if lo > designed * 1.02 else None
 
     def _start_pulse(self, rest: float, error: float) -> LawCommand | None:

@@ -13,11 +13,24 @@ Coulomb voltage ``fc r Ra / (Kt Ka)`` (V); the armature current that holds the C
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, replace
 
 from scipy.optimize import brentq
 
 from micropos_plant.params import AxisParams
+
+
+def bisect(below: Callable[[float], bool], lo: float, hi: float, iterations: int) -> tuple[float, float]:
+    """The bracket ``(lo, hi)`` left after ``iterations`` halvings of ``[lo, hi]`` on a monotone predicate:
+    ``below(u)`` holds for every ``u`` under the crossing and fails above it (the pulse designs' voltages, V)."""
+    for _ in range(iterations):
+        mid = 0.5 * (lo + hi)
+        if below(mid):
+            lo = mid
+        else:
+            hi = mid
+    return lo, hi
 
 
 @dataclass(frozen=True)
@@ -151,18 +164,14 @@ class SlideModel:
     def pulse_travel(self, voltage: float, duration_s: float) -> float:
         """Distance (m, signed like ``voltage``) a table at rest travels for a pulse, then 0 V until it sticks.
 
-        Zero if the pulse cannot break the slide away (``k |u| <= fs``). During the pulse
+        Zero if the pulse cannot break the slide away (``k |u| <= fs``). During the pulse (:meth:`from_rest`)
         ``v(t) = v_inf (1 - e^{-t/tau})``, ``v_inf = (k |u| - fc) / c``, ``tau = m / c``; after it the table coasts
         under ``-fc - c v`` and stops after ``t_s = tau ln(1 + c v1 / fc)``, having covered ``tau v1 - fc t_s / c``.
         """
-        drive = self.force_per_volt * abs(voltage)
-        if drive <= self.static_n or duration_s <= 0.0:
+        x1, v1 = self.from_rest(voltage, duration_s)
+        if x1 == 0.0 and v1 == 0.0:                           # no breakaway (or no pulse)
             return 0.0
         c, tau = self.damping_n_s_per_m, self.mass_kg / self.damping_n_s_per_m
-        v_inf = (drive - self.coulomb_n) / c
-        decay = -math.expm1(-duration_s / tau)            # 1 - e^{-T/tau}
-        v1 = v_inf * decay
-        x1 = v_inf * (duration_s - tau * decay)
         if self.coulomb_n > 0.0:
             t_s = tau * math.log1p(c * v1 / self.coulomb_n)
             x2 = tau * v1 - self.coulomb_n * t_s / c
@@ -170,22 +179,22 @@ class SlideModel:
             x2 = tau * v1
         return math.copysign(x1 + x2, voltage)
 
-    def first_period(self, voltage: float, period_s: float) -> tuple[float, float]:
+    def from_rest(self, voltage: float, duration_s: float) -> tuple[float, float]:
         """``(x1, v1)``: distance (m) and speed (m/s), both in the direction of ``voltage``, of a table at rest after
-        one period of ``voltage`` (V): ``v1 = v_inf (1 - e^{-T/tau})``, ``x1 = v_inf (T - tau (1 - e^{-T/tau}))``,
-        ``v_inf = (k |u| - fc) / c`` (zero if it cannot break the slide away). Both are proportional to the net force
-        ``k |u| - fc``, so ``v1 / x1`` is the model's whatever its friction."""
+        ``duration_s`` (s) of ``voltage`` (V): ``v1 = v_inf (1 - e^{-t/tau})``, ``x1 = v_inf (t - tau (1 -
+        e^{-t/tau}))``, ``v_inf = (k |u| - fc) / c`` (zero if it cannot break the slide away). Both are proportional
+        to the net force ``k |u| - fc``, so ``v1 / x1`` is the model's whatever its friction."""
         drive = self.force_per_volt * abs(voltage)
-        if drive <= self.static_n or period_s <= 0.0:
+        if drive <= self.static_n or duration_s <= 0.0:
             return 0.0, 0.0
         c, tau = self.damping_n_s_per_m, self.mass_kg / self.damping_n_s_per_m
-        decay = -math.expm1(-period_s / tau)
+        decay = -math.expm1(-duration_s / tau)            # 1 - e^{-t/tau}
         v_inf = (drive - self.coulomb_n) / c
-        return v_inf * (period_s - tau * decay), v_inf * decay
+        return v_inf * (duration_s - tau * decay), v_inf * decay
 
     def coulomb_of_first_period(self, voltage: float, period_s: float, travel_m: float,
                                 delay_s: float = 0.0) -> float:
-        """The Coulomb friction (N) for which :meth:`first_period` of ``voltage`` travels ``|travel_m|`` (m) in
+        """The Coulomb friction (N) for which :meth:`from_rest` of ``voltage`` travels ``|travel_m|`` (m) in
         ``T' = T - delay_s``, on a slide that broke away: ``fc = k |u| - c |x1| / (T' - tau (1 - e^{-T'/tau}))``
         (may be negative or above the drive for a measurement the model cannot explain; the caller bounds it).
 
@@ -261,13 +270,8 @@ class SlideModel:
         target = abs(distance_m)
         if steps == 1 or abs(self.pulse_travel(u, steps * sample_period_s)) <= target * (1.0 + 1e-9):
             return [u] * steps
-        lo, hi = 0.0, abs(u)
-        for _ in range(50):
-            mid = 0.5 * (lo + hi)
-            if abs(self.profile_travel([u] + [math.copysign(mid, u)] * (steps - 1), sample_period_s)) < target:
-                lo = mid
-            else:
-                hi = mid
+        lo, hi = bisect(lambda mid: abs(self.profile_travel([u] + [math.copysign(mid, u)] * (steps - 1),
+                                                            sample_period_s)) < target, 0.0, abs(u), 50)
         return [u] + [math.copysign(0.5 * (lo + hi), u)] * (steps - 1)
 
     def design_pulse(self, distance_m: float, u_min: float, u_max: float, sample_period_s: float,
@@ -286,14 +290,8 @@ class SlideModel:
             dur = steps * sample_period_s
             if self.pulse_travel(u_max, dur) < target:
                 continue
-            lo, hi = u_min, u_max
-            if self.pulse_travel(lo, dur) >= target:
-                return steps, d * lo
-            for _ in range(50):
-                mid = 0.5 * (lo + hi)
-                if self.pulse_travel(mid, dur) < target:
-                    lo = mid
-                else:
-                    hi = mid
+            if self.pulse_travel(u_min, dur) >= target:
+                return steps, d * u_min
+            lo, hi = bisect(lambda mid, dur=dur: self.pulse_travel(mid, dur) < target, u_min, u_max, 50)
             return steps, d * 0.5 * (lo + hi)
         return None
