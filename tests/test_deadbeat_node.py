@@ -111,6 +111,20 @@ def test_state_every_step_while_working_and_every_nth_while_holding_and_the_peri
     p50, p99, peak = (float(last[k]) for k in ("p50_s", "p99_s", "max_s"))
     assert 0.0 < p50 <= p99 <= peak < 10.0 and last["law"] == "deadbeat"
 
+    # bytes on the feedback topic that are no AxisFeedback's CDR: said on /diagnostics, not answered, and the next
+    # sample is answered as if they had not come
+    statuses: dict[str, str] = {}
+    node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda a: statuses.update(
+        {s.name: s.message for s in a.status}), qos.DIAGNOSTICS_QOS)
+    fb_pub.publish(b"\x00\x01\x00\x00" + bytes(range(20)))
+    assert ros.spin_until(lambda: "unreadable feedback" in statuses.get("deadbeat: feedback rejected", ""), 10.0), \
+        statuses
+    fb = AxisFeedback(step=n + 51, position=float(positions[-1]))
+    fb.header.frame_id = "x"
+    fb_pub.publish(fb)
+    assert ros.spin_until(lambda: n + 51 in commands, 10.0), proc.output()
+    assert sorted(commands) == list(range(1, n + 52))
+
 
 def test_plant_applies_a_command_timeout_set_at_run_time(ros, launch_node):
     from helpers.lockstep import LockStepDriver

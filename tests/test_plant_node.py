@@ -120,7 +120,10 @@ def test_bad_commands_are_dropped_or_zeroed_and_reported(ros, launch_node):
     plant = launch_node("micropos_plant", "plant_node", "-p", "command_timeout_s:=0.3")
     # x skips its command at step 20 (the plant must time out and hold 0 V), y sends one command with a wrong
     # step index at step 10 and a NaN at step 30.
-    driver = LockStepDriver(ros, skip=lambda i, k: i == 0 and k == 20, wrong_step=True, nan_at=(1, 30))
+    # x also sends 12 bytes that are no command's CDR at step 45 before its real command, and y sends its command
+    # of step 55 as big-endian CDR, which the plant's fast reader refuses and rclpy's reads.
+    driver = LockStepDriver(ros, skip=lambda i, k: i == 0 and k == 20, wrong_step=True, nan_at=(1, 30),
+                            raw_at={(0, 45): "garbage", (1, 55): "big_endian"})
     t0 = time.monotonic()
     try:
         truth = driver.run(60)
@@ -132,8 +135,11 @@ def test_bad_commands_are_dropped_or_zeroed_and_reported(ros, launch_node):
     assert by_step[20].x_voltage == 2.5
     assert by_step[31].y_voltage == 0.0  # the NaN was applied as 0 V
     assert by_step[11].y_voltage == 0.0 and by_step[12].y_voltage == 0.0  # the wrong-step 2 V was dropped
-    assert driver.ros.spin_until(lambda: len(driver.statuses()) >= 3, 5.0)
+    assert by_step[46].x_voltage == 2.5       # the unreadable bytes changed nothing: the real command was applied
+    assert by_step[56].y_voltage == 1.8       # the big-endian command was read and applied
+    assert driver.ros.spin_until(lambda: len(driver.statuses()) >= 4, 5.0)
     status = driver.statuses()
+    assert any("command rejected" in k for k in status), status
     assert any("command missing" in k for k in status), status
     assert any("non-finite command" in k for k in status), status
     assert any("command dropped" in k for k in status), status

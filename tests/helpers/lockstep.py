@@ -20,7 +20,10 @@ def scripted_voltage(axis: int, k: int) -> float:
 class LockStepDriver:
     """The test side of the lock-step protocol: answers each feedback with a scripted command."""
 
-    def __init__(self, ros, voltage=scripted_voltage, skip=None, wrong_step=False, nan_at=None):
+    def __init__(self, ros, voltage=scripted_voltage, skip=None, wrong_step=False, nan_at=None, raw_at=None):
+        """``raw_at``: {(axis index, step): "garbage" | "big_endian"}: at that step the command goes as raw bytes,
+        either 12 bytes that are no AxisCommand's CDR (sent before the real command) or the command itself as
+        big-endian CDR (written by rosbags, an independent CDR implementation), instead of the typed message."""
         from micropos_common import qos, topics
         from micropos_common.batches import per_item
         from micropos_msgs.msg import AxisCommand, AxisFeedback, PlantTruthBatch
@@ -31,6 +34,7 @@ class LockStepDriver:
         self.truth: list = []
         self.diagnostics: list = []
         self.voltage, self.skip, self.wrong_step, self.nan_at = voltage, skip, wrong_step, nan_at
+        self.raw_at = raw_at or {}
         self.cmd_pubs = [self.node.create_publisher(AxisCommand, topics.command_topic(a), qos.STREAM_QOS)
                          for a in topics.AXES]
         self.AxisCommand = AxisCommand
@@ -61,6 +65,12 @@ class LockStepDriver:
         if self.wrong_step and i == 1 and msg.step == 10:
             bad = self.AxisCommand(step=msg.step + 7, voltage=2.0)
             self.cmd_pubs[i].publish(bad)
+        raw = self.raw_at.get((i, msg.step))
+        if raw == "garbage":
+            self.cmd_pubs[i].publish(b"\x00\x01\x00\x00\xff\xff\xff\xff\x00\x00\x00\x00")
+        elif raw == "big_endian":
+            self.cmd_pubs[i].publish(_big_endian_command(msg.step, cmd.voltage))
+            return
         self.cmd_pubs[i].publish(cmd)
 
     def run(self, steps: int, timeout_s: float = 60.0) -> list:
@@ -99,3 +109,17 @@ class LockStepDriver:
             for st in arr.status:
                 out[st.name] = st.message
         return out
+
+
+def _big_endian_command(step: int, voltage: float) -> bytes:
+    """An AxisCommand as big-endian CDR, written by rosbags from the message definition."""
+    from conftest import TOP
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    text = (TOP / "src" / "micropos_msgs" / "msg" / "AxisCommand.msg").read_text()
+    store.register(get_types_from_msg(text, "micropos_msgs/msg/AxisCommand"))
+    header = store.types["std_msgs/msg/Header"](stamp=store.types["builtin_interfaces/msg/Time"](sec=0, nanosec=0),
+                                                 frame_id="")
+    msg = store.types["micropos_msgs/msg/AxisCommand"](header=header, step=step, voltage=voltage)
+    return bytes(store.serialize_cdr(msg, "micropos_msgs/msg/AxisCommand", little_endian=False))

@@ -16,10 +16,13 @@ and so, under simulated time, is a sample whose step is more than ``watchdog_per
 ``watchdog_periods`` sample periods (under ``use_sim_time`` the plant's step clock less the last feedback's
 step, so lock-step runs stay deterministic and a /clock sent only every few steps cannot fake an age; else the
 node's clock) makes the node command 0 V and report a fault until feedback returns; at an end stop the node
-never pushes further into it (0 V and a fault instead).
+never pushes further into it (0 V and a fault instead). The feedback is taken and the command sent as CDR bytes
+(:mod:`micropos_common.handshake_cdr`, a few us where rclpy's message conversion costs tens); feedback that neither
+it nor rclpy can read is rejected on /diagnostics and not answered.
 
 Compute time: every feedback sample is timed from the start of its callback to the command being handed to
-``publish`` (``time.perf_counter_ns``: the checks, the observer's and the law's work), into a fixed-size
+``publish`` (``time.perf_counter_ns``: the feedback's decoding, the checks, the observer's and the law's work, the
+command's encoding), into a fixed-size
 histogram (:class:`~micropos_control.compute_stats.ComputeHistogram`, 1 us bins). Its p50, p99 and max over the
 node's life go out on /diagnostics as the status ``<node>: law compute`` (level OK; values ``p50_s``, ``p99_s``,
 ``max_s``, ``steps``, ``law``, and ``cpu_p50_s``, ``cpu_p99_s``, ``cpu_max_s``: the same span in the thread's CPU
@@ -42,8 +45,9 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 
-from micropos_common import qos, topics
+from micropos_common import handshake_cdr, qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
@@ -89,13 +93,14 @@ class DeadbeatNode(Node):
         self.controller = self._build()
         self.diag = Diagnostics(self, f"table_{self.axis}")
         self.step_clock = StepClock(self, self.sample_period_s)
+        # the handshake as CDR bytes (micropos_common.handshake_cdr: rclpy's conversion of a message object costs
+        # more than the rest of the step); on the wire these are AxisCommand and AxisFeedback as any reader knows them
         self.command_pub = self.create_publisher(AxisCommand, topics.command_topic(self.axis), qos.STREAM_QOS)
-        self._command = AxisCommand()
-        self._command.header.frame_id = self.axis
+        self._command = handshake_cdr.CommandWriter(self.axis)
         self.state_pub = self.create_publisher(ControllerState, topics.controller_state_topic(self.axis),
                                                qos.STREAM_QOS)
         self.feedback_sub = self.create_subscription(AxisFeedback, topics.feedback_topic(self.axis),
-                                                     self.on_feedback, qos.STREAM_QOS)
+                                                     self.on_feedback, qos.STREAM_QOS, raw=True)
         self.reference_sub = self.create_subscription(AxisReference, topics.reference_topic(self.axis),
                                                       self.on_reference, qos.LATCHED_QOS)
         # READY on /plant/progress once the feedback reader and the command writer have matched the plant on this
@@ -193,9 +198,15 @@ class DeadbeatNode(Node):
         except SetpointError as exc:    # a law that refuses it (its own check)
             self.diag.reject("set-point rejected", f"{exc}; keeping {self.controller.reference}")
 
-    def on_feedback(self, msg: AxisFeedback) -> None:
+    def on_feedback(self, data: bytes) -> None:
+        """One feedback, as the CDR of an AxisFeedback: the law's step, answered with its command."""
         c0 = time.thread_time_ns()
         t0 = time.perf_counter_ns()
+        try:
+            msg = handshake_cdr.read(data, handshake_cdr.decode_feedback, _slow_feedback)
+        except handshake_cdr.CdrError as exc:
+            self.diag.reject("feedback rejected", f"unreadable feedback: {exc}")
+            return
         clock_step = self.step_clock.now()
         future = self.step_clock.from_the_future(msg.step, clock_step)
         if future:
@@ -234,7 +245,7 @@ class DeadbeatNode(Node):
             self.diag.fault("end stop", f"axis {self.axis} at its {side} end stop at step {msg.step}: "
                                         f"not pushing into it ({out.voltage_applied:+.3f} V refused, 0 V sent)")
             out = self.controller.fault(f"at the {side} end stop: 0 V instead of pushing into it")
-        self._publish(msg.step, msg.header.stamp, out, t0, c0)
+        self._publish(msg.step, (msg.sec, msg.nanosec), out, t0, c0)
         # after the command: the watchdog's bookkeeping (a read of the node's clock) does not delay it
         if self.last_feedback_ns is None:
             self.readiness.inputs_flowing()
@@ -270,7 +281,7 @@ class DeadbeatNode(Node):
                                               f"(> {self.watchdog_periods} periods): commanding 0 V")
         out = self.controller.fault("stale feedback: 0 V")
         step = int(round(now * 1e-9 / self.sample_period_s))
-        self._publish(step, self.get_clock().now().to_msg(), out)
+        self._publish(step, divmod(self.get_clock().now().nanoseconds, 1_000_000_000), out)
 
     # -- outputs -------------------------------------------------------------------------------
     def report_compute(self) -> None:
@@ -294,12 +305,9 @@ class DeadbeatNode(Node):
                     KeyValue(key="law", value=self.controller.law)]))
         self.compute_pub.publish(arr)
 
-    def _publish(self, step: int, stamp, out, t0: int | None = None, c0: int | None = None) -> None:
-        # one command message, reused: publish() serialises it at once (no allocation per step)
-        cmd = self._command
-        cmd.header.stamp = stamp
-        cmd.step = step
-        cmd.voltage = float(out.voltage_applied)
+    def _publish(self, step: int, stamp: tuple[int, int], out, t0: int | None = None, c0: int | None = None) -> None:
+        """The command of ``step``, stamped ``stamp`` = (sec, nanosec), then the controller state when it is due."""
+        cmd = self._command.pack(*stamp, step, float(out.voltage_applied))
         if t0 is not None:
             self.compute.add(time.perf_counter_ns() - t0)
             self.compute_cpu.add(time.thread_time_ns() - c0)
@@ -310,7 +318,7 @@ class DeadbeatNode(Node):
             return  # holding, nothing changed: the state goes out every state_period_steps
         self.last_state = state
         st = ControllerState()
-        st.header.stamp = stamp
+        st.header.stamp.sec, st.header.stamp.nanosec = stamp
         st.header.frame_id = self.axis
         st.step = step
         st.law = self.controller.law
@@ -326,6 +334,11 @@ class DeadbeatNode(Node):
         st.fault = out.mode == Mode.FAULT
         st.message = out.message
         self.state_pub.publish(st)
+
+
+def _slow_feedback(data: bytes) -> handshake_cdr.Feedback:
+    """Feedback CDR the fast reader does not know (another encapsulation), read by rclpy."""
+    return handshake_cdr.feedback_of(deserialize_message(data, AxisFeedback))
 
 
 def main(args=None) -> int:

@@ -1,9 +1,11 @@
 """plant_node: the simulated machine on the ROS graph, and in lock-step mode its master clock.
 
-Publishes ``/clock``, ``/table/{x,y}/feedback``, ``/pickup/raw`` and ``/plant/truth``; subscribes
-to ``/table/{x,y}/command``; the pick-up samples and the truth go out in batches of ``batch_steps`` steps
-(default 10; :mod:`micropos_common.batches`: cut after step k when (k + 1) % batch_steps == 0 and after a run's
-last step), the feedback every step; services ``/plant/start`` (micropos_msgs/StartRun) and
+Publishes ``/clock``, ``/table/{x,y}/feedback``, ``/pickup/raw`` and ``/plant/truth``; subscribes to
+``/table/{x,y}/command``; the pick-up samples and the truth go out in batches of ``batch_steps`` steps (default 10;
+:mod:`micropos_common.batches`: cut after step k when (k + 1) % batch_steps == 0 and after a run's last step), the
+feedback every step. The handshake's feedback and commands go out and come in as CDR bytes
+(:mod:`micropos_common.handshake_cdr`); a command that neither it nor rclpy can read is rejected on /diagnostics.
+Services ``/plant/start`` (micropos_msgs/StartRun) and
 ``/plant/set_part_pose`` (micropos_msgs/SetPartPose); faults and rejected inputs on ``/diagnostics``.
 
 A run's first step goes out once every reader the graph shows on the plant's streams has matched the plant's
@@ -62,9 +64,10 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from micropos_common import batches, qos, topics
+from micropos_common import batches, handshake_cdr, qos, topics
 from micropos_common.diagnostics import Diagnostics
 from micropos_common.lifecycle import StartupError, run
 from micropos_common.parameters import ParameterSet
@@ -173,8 +176,11 @@ class PlantNode(Node):
         self.add_post_set_parameters_callback(self._after_parameters)
 
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK_QOS)
+        # the handshake as CDR bytes (micropos_common.handshake_cdr: rclpy's conversion of a message object costs
+        # more than the rest of the step); on the wire these are AxisFeedback and AxisCommand as any reader knows them
         self.feedback_pubs = [self.create_publisher(AxisFeedback, topics.feedback_topic(a), qos.STREAM_QOS)
                               for a in topics.AXES]
+        self.feedback_writers = [handshake_cdr.FeedbackWriter(a) for a in topics.AXES]
         self.raw_pub = self.create_publisher(PickupSampleBatch, topics.PICKUP_RAW, qos.STREAM_QOS)
         self.truth_pub = self.create_publisher(PlantTruthBatch, topics.PLANT_TRUTH, qos.STREAM_QOS)
         self.raw_batch: list[PickupSample] = []     # this batch's samples and truth, not yet sent
@@ -182,7 +188,7 @@ class PlantNode(Node):
         self.stream_pubs = (self.clock_pub, *self.feedback_pubs, self.raw_pub, self.truth_pub)
         self.command_subs = [
             self.create_subscription(AxisCommand, topics.command_topic(a),
-                                     lambda msg, i=i: self.on_command(i, msg), qos.STREAM_QOS)
+                                     lambda data, i=i: self.on_command(i, data), qos.STREAM_QOS, raw=True)
             for i, a in enumerate(topics.AXES)]
         self.pacers: dict[str, int] = {}            # consumer -> newest step it reported (those we wait for)
         self.ready_consumers: set[str] = set()      # consumers that said READY or reported a step (inputs matched)
@@ -321,8 +327,14 @@ class PlantNode(Node):
             self.rt_timer = self.create_timer(self.period_ns * 1e-9, self.on_tick, clock=self.wall)
 
     # -- lock-step -----------------------------------------------------------------------------
-    def on_command(self, i: int, msg: AxisCommand) -> None:
+    def on_command(self, i: int, data: bytes) -> None:
+        """One command of axis ``i``, as the CDR of an AxisCommand."""
         axis = topics.AXES[i]
+        try:
+            msg = handshake_cdr.read(data, handshake_cdr.decode_command, _slow_command)
+        except handshake_cdr.CdrError as exc:
+            self.diag.reject("command rejected", f"axis {axis}: unreadable command: {exc}")
+            return
         u = msg.voltage
         if not math.isfinite(u):
             self.diag.reject("non-finite command", f"axis {axis} step {msg.step}: voltage {u} applied as 0 V")
@@ -479,16 +491,12 @@ class PlantNode(Node):
             _stamp(clock.clock, t_ns)
             self.clock_pub.publish(clock)
             self.clock_published = True
-        for i, axis in enumerate(topics.AXES):
-            fb = AxisFeedback()
-            _stamp(fb.header.stamp, t_ns)
-            fb.header.frame_id = axis
-            fb.step = s.step
-            fb.position = s.x_measured if i == 0 else s.y_measured
-            fb.sensor = s.sensor
-            fb.at_lower_stop = s.x_at_lower_stop if i == 0 else s.y_at_lower_stop
-            fb.at_upper_stop = s.x_at_upper_stop if i == 0 else s.y_at_upper_stop
-            self.feedback_pubs[i].publish(fb)
+        sec, nanosec = divmod(t_ns, 1_000_000_000)
+        x, y = self.feedback_writers
+        self.feedback_pubs[0].publish(x.pack(sec, nanosec, s.step, s.x_measured, s.sensor, s.x_at_lower_stop,
+                                             s.x_at_upper_stop))
+        self.feedback_pubs[1].publish(y.pack(sec, nanosec, s.step, s.y_measured, s.sensor, s.y_at_lower_stop,
+                                             s.y_at_upper_stop))
         raw = PickupSample()
         _stamp(raw.header.stamp, t_ns)
         raw.header.frame_id = "spindle"
@@ -545,6 +553,11 @@ class PlantNode(Node):
         tr.pickup_deflection = s.pickup_deflection
         tr.surface_radius = s.surface_radius
         return tr
+
+
+def _slow_command(data: bytes) -> handshake_cdr.Command:
+    """Command CDR the fast reader does not know (another encapsulation), read by rclpy."""
+    return handshake_cdr.command_of(deserialize_message(data, AxisCommand))
 
 
 def main(args=None) -> int:
