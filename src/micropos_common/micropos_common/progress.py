@@ -53,7 +53,7 @@ class ProgressReporter:
         self.period_steps = period_steps
         self._node = node
         self.consumer = consumer or node.get_name()
-        self._pub = node.create_publisher(Progress, topics.PLANT_PROGRESS, qos.STREAM_QOS)
+        self._pub = node.create_publisher(Progress, topics.PLANT_PROGRESS, qos.STREAM_WRITER_QOS)
         self._sent: int | None = None
         self._newest: int | None = None   # the newest step given to taken()
         self._ready_timer = None

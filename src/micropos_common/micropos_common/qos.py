@@ -1,8 +1,17 @@
 """The QoS each micropos topic uses.
 
-Lock-step data (commands, feedback, pick-up samples, truth) is reliable with a deep history so that a
-slow subscriber (the recorder) catches up instead of losing samples; set-points and status are
-transient-local so that a node joining late gets the last one.
+Lock-step data (commands, feedback, pick-up samples, truth) is reliable. Its readers keep a deep history
+(``STREAM_QOS``, 1000) so that a slow subscriber (the recorder) catches up instead of losing samples; its writers
+keep ``STREAM_WRITER_DEPTH`` (100) for resending what a reader missed. The writer's history is not the reader's
+queue: a sample is in the reader's history as soon as it is written, and the writer's copy only serves a resend.
+A deep writer history is paid for in the writer's process: Fast DDS walks it on every acknowledgement round
+(``WriterHistory::matches_change``, seen with perf), and with 1000 samples that took 3-5 ms of a middleware thread
+in every node about once a second. In real-time mode under SCHED_FIFO those bursts were the deadline misses
+(0.27 % of the periods, in trains a second apart; 0.04 % with 100), and a centring's normal-priority readers,
+asking for resends of up to 1000 samples, starved (94 % of the job's samples lost, 544 estimator pauses; with 100:
+none). 100 samples is 0.1 s of a 1 kHz stream: a reader that misses more than that loses them, and the recorder
+counts and reports the loss. Set-points and status are transient-local so that a node joining late gets the last
+one.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -13,7 +22,14 @@ STREAM_DEPTH = 1000
 STREAM_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=STREAM_DEPTH,
     reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
-"""Lock-step streams: every sample matters (a lost feedback would stall the lock-step loop)."""
+"""Lock-step streams, readers: every sample matters (a lost feedback would stall the lock-step loop)."""
+
+STREAM_WRITER_DEPTH = 100
+
+STREAM_WRITER_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST, depth=STREAM_WRITER_DEPTH,
+    reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.VOLATILE)
+"""Lock-step streams, writers: reliable as their readers, with a shorter history for resends (module docstring)."""
 
 LATCHED_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST, depth=1,

@@ -95,10 +95,10 @@ class DeadbeatNode(Node):
         self.step_clock = StepClock(self, self.sample_period_s)
         # the handshake as CDR bytes (micropos_common.handshake_cdr: rclpy's conversion of a message object costs
         # more than the rest of the step); on the wire these are AxisCommand and AxisFeedback as any reader knows them
-        self.command_pub = self.create_publisher(AxisCommand, topics.command_topic(self.axis), qos.STREAM_QOS)
+        self.command_pub = self.create_publisher(AxisCommand, topics.command_topic(self.axis), qos.STREAM_WRITER_QOS)
         self._command = handshake_cdr.CommandWriter(self.axis)
         self.state_pub = self.create_publisher(ControllerState, topics.controller_state_topic(self.axis),
-                                               qos.STREAM_QOS)
+                                               qos.STREAM_WRITER_QOS)
         self.feedback_sub = self.create_subscription(AxisFeedback, topics.feedback_topic(self.axis),
                                                      self.on_feedback, qos.STREAM_QOS, raw=True)
         self.reference_sub = self.create_subscription(AxisReference, topics.reference_topic(self.axis),

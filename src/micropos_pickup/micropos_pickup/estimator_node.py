@@ -54,7 +54,7 @@ class EstimatorNode(Node):
         self.add_on_set_parameters_callback(self._on_parameters)
         self.diag = Diagnostics(self, "pickup")
         self.step_clock = StepClock(self, self.params.sample_period_s)
-        self.estimate_pub = self.create_publisher(PickupEstimateBatch, topics.PICKUP_ESTIMATE, qos.STREAM_QOS)
+        self.estimate_pub = self.create_publisher(PickupEstimateBatch, topics.PICKUP_ESTIMATE, qos.STREAM_WRITER_QOS)
         self.raw_sub = self.create_subscription(PickupSampleBatch, topics.PICKUP_RAW, self.on_raw, qos.STREAM_QOS)
         # a consumer of the plant's samples: a paced plant waits for it (its inputs matched, its samples taken in)
         self.progress = ProgressReporter(self)

@@ -178,11 +178,11 @@ class PlantNode(Node):
         self.clock_pub = self.create_publisher(ClockMsg, topics.CLOCK, qos.CLOCK_QOS)
         # the handshake as CDR bytes (micropos_common.handshake_cdr: rclpy's conversion of a message object costs
         # more than the rest of the step); on the wire these are AxisFeedback and AxisCommand as any reader knows them
-        self.feedback_pubs = [self.create_publisher(AxisFeedback, topics.feedback_topic(a), qos.STREAM_QOS)
+        self.feedback_pubs = [self.create_publisher(AxisFeedback, topics.feedback_topic(a), qos.STREAM_WRITER_QOS)
                               for a in topics.AXES]
         self.feedback_writers = [handshake_cdr.FeedbackWriter(a) for a in topics.AXES]
-        self.raw_pub = self.create_publisher(PickupSampleBatch, topics.PICKUP_RAW, qos.STREAM_QOS)
-        self.truth_pub = self.create_publisher(PlantTruthBatch, topics.PLANT_TRUTH, qos.STREAM_QOS)
+        self.raw_pub = self.create_publisher(PickupSampleBatch, topics.PICKUP_RAW, qos.STREAM_WRITER_QOS)
+        self.truth_pub = self.create_publisher(PlantTruthBatch, topics.PLANT_TRUTH, qos.STREAM_WRITER_QOS)
         self.raw_batch: list[PickupSample] = []     # this batch's samples and truth, not yet sent
         self.truth_batch: list[PlantTruth] = []
         self.stream_pubs = (self.clock_pub, *self.feedback_pubs, self.raw_pub, self.truth_pub)
