@@ -22,7 +22,9 @@ CPU of each side in percent of one core, ``100 * (cpu_s(t1) - cpu_s(t0)) / (t1 -
 Payloads (message types both ways):
 ``Float64``: std_msgs/Float64 -> std_msgs/Float64 (exchange number in ``data``);
 ``AxisFeedback``: micropos_msgs/AxisFeedback -> micropos_msgs/AxisCommand (the lock-step pair);
-``PlantTruth``: micropos_msgs/PlantTruth (the largest per-step message) -> micropos_msgs/AxisCommand.
+``PlantTruth``: micropos_msgs/PlantTruth (the largest per-step message) -> micropos_msgs/AxisCommand;
+``AxisFeedbackCDR``: the lock-step pair as the micropos nodes send it, CDR bytes on raw publishers and
+subscriptions, packed and read by micropos_common.handshake_cdr.
 
 Executors: ``single`` (rclpy SingleThreadedExecutor), ``events`` (rclpy.experimental.EventsExecutor,
 rclpy >= 7.1.4 on Jazzy), ``multi`` (MultiThreadedExecutor, 2 threads). Spin styles: ``once``
@@ -64,7 +66,7 @@ from pathlib import Path
 
 EXECUTORS = ("single", "events", "multi")
 RELIABILITIES = ("reliable", "best_effort")
-PAYLOADS = ("Float64", "AxisFeedback", "PlantTruth")
+PAYLOADS = ("Float64", "AxisFeedback", "PlantTruth", "AxisFeedbackCDR")
 CALLBACK_GROUPS = ("default", "reentrant", "separate")
 SPIN_STYLES = ("once", "spin")
 FAN_OUTS = (1, 2)
@@ -124,16 +126,28 @@ class _Messages:
         from std_msgs.msg import Float64
 
         self.payload = payload
+        #: AxisFeedbackCDR: the AxisFeedback -> AxisCommand exchange as the micropos nodes make it, CDR bytes packed
+        #: and read by micropos_common.handshake_cdr on raw publishers and subscriptions
+        self.raw = payload == "AxisFeedbackCDR"
         if payload == "Float64":
             self.ping_type = self.reply_type = Float64
             return
         from micropos_msgs.msg import AxisCommand, AxisFeedback, PlantTruth
 
-        self.ping_type = AxisFeedback if payload == "AxisFeedback" else PlantTruth
+        self.ping_type = AxisFeedback if payload in ("AxisFeedback", "AxisFeedbackCDR") else PlantTruth
         self.reply_type = AxisCommand
+        if self.raw:
+            from micropos_common import handshake_cdr
+
+            self._cdr = handshake_cdr
+            self._feedback = [handshake_cdr.FeedbackWriter(a) for a in "xy"]
+            self._command = {a: handshake_cdr.CommandWriter(a) for a in "xy"}
 
     def ping(self, n: int, index: int):
         """Ping message of exchange ``n`` for pong ``index``: filled like the plant fills it."""
+        if self.raw:
+            sec, nanosec = divmod(n * 1_000_000, 1_000_000_000)
+            return self._feedback[index].pack(sec, nanosec, n, 0.0025 + 1e-9 * n, 1, False, False)
         msg = self.ping_type()
         if self.payload == "Float64":
             msg.data = float(n)
@@ -153,6 +167,9 @@ class _Messages:
 
     def reply(self, ping):
         """The pong's answer to ``ping``, carrying the same exchange number."""
+        if self.raw:
+            fb = self._cdr.decode_feedback(ping)
+            return self._command[fb.frame_id].pack(fb.sec, fb.nanosec, fb.step, 0.0)
         if self.payload == "Float64":
             out = self.reply_type()
             out.data = ping.data
@@ -165,6 +182,8 @@ class _Messages:
 
     def number(self, reply) -> int:
         """Exchange number carried by a reply."""
+        if self.raw:
+            return int(self._cdr.decode_command(reply).step)
         return int(reply.data) if self.payload == "Float64" else int(reply.step)
 
 
@@ -254,7 +273,8 @@ def run_pong(index: int, prefix: str, transport: Transport, ready_timeout_s: flo
         counts["replies_sent"] += 1
 
     (group,) = _callback_groups(transport.callback_group, 1)
-    node.create_subscription(messages.ping_type, ping_topic(prefix, index), on_ping, qos, callback_group=group)
+    node.create_subscription(messages.ping_type, ping_topic(prefix, index), on_ping, qos, callback_group=group,
+                             raw=messages.raw)
     executor.add_node(node)
 
     def watch_stdin() -> None:
@@ -560,7 +580,8 @@ def measure_pingpong(seconds: float = 1.0, executor: str = "single", reliability
         side = _PingSide(messages, pubs, warmup_s, seconds, loss_timeout_s, [], done)
         for i in range(fan_out):
             node.create_subscription(messages.reply_type, pong_topic(prefix, i),
-                                     lambda msg, i=i: side.on_reply(i, msg), qos, callback_group=groups[i])
+                                     lambda msg, i=i: side.on_reply(i, msg), qos, callback_group=groups[i],
+                                     raw=messages.raw)
         if spin == "spin":
             node.create_timer(min(loss_timeout_s / 2, 0.02), side.watchdog,
                               clock=Clock(clock_type=ClockType.STEADY_TIME))

@@ -4,7 +4,9 @@
 lock-step mode, free-running with the table holding still, steps counted on /clock over a window;
 then, in the same run, a bare rclpy ping-pong with the plant's fan-out (one ping, two replies: the
 x and y commands) and the same executor (MICROPOS_EXECUTOR, default events), QoS and message
-pair (AxisFeedback -> AxisCommand).
+pair (AxisFeedback -> AxisCommand), twice: as message objects (``ratio_to_pingpong``, the issue's baseline) and
+as the nodes send them, CDR bytes packed by micropos_common.handshake_cdr (``ratio_to_raw_pingpong``: the
+transport as the graph uses it, the stricter ceiling).
 ``real_time_factor`` = simulated seconds per wall second = steps_per_s x T.
 
 :func:`realtime`: plant in real-time mode (1 kHz wall timer) with both controllers holding their
@@ -134,13 +136,15 @@ def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = Tru
     if progress:
         progress(f"graph: {steps_per_s:.0f} steps/s; now the bare ping-pong")
     executor = os.environ.get("MICROPOS_EXECUTOR", "events")  # the nodes' executor (micropos_common.lifecycle)
-    pp = pingpong.measure_pingpong(seconds, executor=executor, reliability="reliable", depth=qos.STREAM_DEPTH,
-                          payload="AxisFeedback", fan_out=2)
-    rtps = pp["round_trips_per_s"]
+    pp, raw = (pingpong.measure_pingpong(seconds, executor=executor, reliability="reliable", depth=qos.STREAM_DEPTH,
+                                         payload=payload, fan_out=2) for payload in ("AxisFeedback", "AxisFeedbackCDR"))
+    rtps, raw_rtps = pp["round_trips_per_s"], raw["round_trips_per_s"]
     return {"seconds": seconds, "steps_per_s": steps_per_s, "real_time_factor": steps_per_s * 1e-3,
             "pingpong_round_trips_per_s": rtps, "ratio_to_pingpong": steps_per_s / rtps if rtps else float("nan"),
-            "cpu_percent_by_node": cpu, "pingpong_cpu_percent": pp["cpu_percent"], "recorded": record,
-            "executor": executor}
+            "raw_pingpong_round_trips_per_s": raw_rtps,
+            "ratio_to_raw_pingpong": steps_per_s / raw_rtps if raw_rtps else float("nan"),
+            "cpu_percent_by_node": cpu, "pingpong_cpu_percent": pp["cpu_percent"],
+            "raw_pingpong_cpu_percent": raw["cpu_percent"], "recorded": record, "executor": executor}
 
 
 #: a CPU hog pinned to core 0, as a process of its own (not a fork: a fork would keep this job's lifeline and
