@@ -167,15 +167,27 @@ class _StepStamps:
         self.command: dict[int, int] = {}
 
     def attach(self, job: GraphJob) -> None:
-        from micropos_common import qos, topics
+        from micropos_common import handshake_cdr, qos, topics
         from micropos_msgs.msg import AxisCommand, AxisFeedback
 
+        # raw, as the nodes take them (micropos_common.handshake_cdr), and best effort: this job process is a
+        # normal-priority reader of two 1 kHz streams, which under SCHED_FIFO falls behind. Reliable, it had the plant
+        # and the controllers resend what it missed (with their own 1 kHz work, their processes then took 1.5 of the
+        # two cores, and the estimator and the centring starved); rclpy's message conversion would double its cost.
+        # A sample it does not get is not a deadline missed (``received_fraction``).
+        monitor = qos.keep_last(qos.STREAM_DEPTH, "best_effort", "volatile")
+        def stamp(into: dict, decode):
+            def on_message(data: bytes, info) -> None:
+                try:
+                    into.setdefault(decode(data).step, info["source_timestamp"])
+                except handshake_cdr.CdrError:
+                    pass        # not the nodes' CDR: not a sample of this timing
+            return on_message
+
         job.node.create_subscription(AxisFeedback, topics.feedback_topic("x"),
-                                     lambda m, info: self.feedback.setdefault(m.step, info["source_timestamp"]),
-                                     qos.STREAM_QOS)
+                                     stamp(self.feedback, handshake_cdr.decode_feedback), monitor, raw=True)
         job.node.create_subscription(AxisCommand, topics.command_topic("x"),
-                                     lambda m, info: self.command.setdefault(m.step, info["source_timestamp"]),
-                                     qos.STREAM_QOS)
+                                     stamp(self.command, handshake_cdr.decode_command), monitor, raw=True)
 
     def timing(self, skip_steps: int = 500) -> dict:
         """Periods, misses (an interval > 1.5 T) and latencies after the first ``skip_steps`` (start-up)."""
