@@ -117,7 +117,7 @@ def test_state_every_step_while_working_and_every_nth_while_holding_and_the_peri
     node.create_subscription(DiagnosticArray, topics.DIAGNOSTICS, lambda a: statuses.update(
         {s.name: s.message for s in a.status}), qos.DIAGNOSTICS_QOS)
     fb_pub.publish(b"\x00\x01\x00\x00" + bytes(range(20)))
-    assert ros.spin_until(lambda: "unreadable feedback" in statuses.get("deadbeat: feedback rejected", ""), 10.0), \
+    assert ros.spin_until(lambda: "either reader" in statuses.get("deadbeat: feedback unreadable", ""), 10.0), \
         statuses
     fb = AxisFeedback(step=n + 51, position=float(positions[-1]))
     fb.header.frame_id = "x"

@@ -72,12 +72,13 @@ def _assert_nothing_left(r: dict, before: set[int]) -> None:
     assert _children() <= before
 
 
-@pytest.mark.parametrize("payload", ["AxisFeedback", "AxisFeedbackCDR"])
-def test_lockstep_shaped_pingpong_counts_agree_and_leaves_no_process(payload):
+@pytest.mark.parametrize(("executor", "payload"), [("single", "AxisFeedback"), ("events", "AxisFeedback"),
+                                                   ("events", "AxisFeedbackCDR")])
+def test_lockstep_shaped_pingpong_counts_agree_and_leaves_no_process(executor, payload):
     """The plant's shape: AxisFeedback out to two pongs, an AxisCommand back from each, as message objects and as
     the nodes send them (CDR bytes), with the nodes' executor."""
     before = _children()
-    r = measure_pingpong(1.0, executor="events", reliability="reliable", payload=payload, fan_out=2,
+    r = measure_pingpong(1.0, executor=executor, reliability="reliable", payload=payload, fan_out=2,
                          warmup_s=0.2)
     _assert_exchange_consistent(r, fan_out=2)
     assert r["seconds_measured"] >= 1.0

@@ -139,7 +139,7 @@ def test_bad_commands_are_dropped_or_zeroed_and_reported(ros, launch_node):
     assert by_step[56].y_voltage == 1.8       # the big-endian command was read and applied
     assert driver.ros.spin_until(lambda: len(driver.statuses()) >= 4, 5.0)
     status = driver.statuses()
-    assert any("command rejected" in k for k in status), status
+    assert any("command unreadable" in k for k in status), status
     assert any("command missing" in k for k in status), status
     assert any("non-finite command" in k for k in status), status
     assert any("command dropped" in k for k in status), status

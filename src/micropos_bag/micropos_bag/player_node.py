@@ -48,7 +48,9 @@ class BagPlayer:
         self.node, self.plan, self.rate = node, plan, rate
         self.publishers = {}
         for t in plan.topics:
-            profile = keep_last(t.qos["depth"], t.qos["reliability"], t.qos["durability"])
+            # at least ACK_EVERY deep: at rate 0 with no consumer that many go out between two waits for the
+            # acknowledgements (the recorded depth of a stream writer is 100, micropos_common.qos)
+            profile = keep_last(max(t.qos["depth"], ACK_EVERY), t.qos["reliability"], t.qos["durability"])
             self.publishers[t.name] = node.create_publisher(message_class(t.type), t.name, profile)
         first = next((s for s in plan.steps if s is not None), 0)
         self.pacer = StepPacer(PACE_WINDOW_STEPS, expect, first)

@@ -30,11 +30,14 @@ a + 17      at_lower_stop                                                   bool
 a + 18      at_upper_stop                                                   bool
 ==========  =============================  ===============================  ==================================
 
-(offsets count from the end of the encapsulation header; a frame_id of one letter puts ``step`` at 16 and gives
-39 bytes of feedback and 36 of command.) :func:`decode_feedback` and :func:`decode_command` read exactly that and
-raise :class:`CdrError` for anything else (another encapsulation, such as big endian or XCDR2, a truncated buffer,
-a string whose length or terminator is wrong). :func:`read` then falls back on a slower reader the node passes
-(rclpy's own deserialisation, :func:`feedback_of` / :func:`command_of`), so that a writer with another
+(offsets count from the end of the encapsulation header; a frame_id of one letter puts ``step`` at 16 and gives 39
+bytes of feedback and 36 of command.) :func:`decode_feedback` and :func:`decode_command` read that layout and raise
+:class:`CdrError` where it is not there: another encapsulation (big endian, XCDR2, options set), a buffer too short,
+a string length of 0 or over 256, a string without its NUL or not UTF-8. Like rclpy they ignore bytes after the last
+field and what the padding holds, and read any non-zero bool byte as True; unlike rclpy they keep a NUL inside
+frame_id (rclpy cuts there; no node reads frame_id). What they refuse and rclpy reads (a length of 0, a long or
+non-UTF-8 frame_id) goes to the fallback, which reads it. :func:`read` then falls back on a slower reader the node
+passes (rclpy's own deserialisation, :func:`feedback_of` / :func:`command_of`), so that a writer with another
 encapsulation is still understood, and a node rejects on /diagnostics what neither can read.
 """
 

@@ -3,15 +3,17 @@
 Lock-step data (commands, feedback, pick-up samples, truth) is reliable. Its readers keep a deep history
 (``STREAM_QOS``, 1000) so that a slow subscriber (the recorder) catches up instead of losing samples; its writers
 keep ``STREAM_WRITER_DEPTH`` (100) for resending what a reader missed. The writer's history is not the reader's
-queue: a sample is in the reader's history as soon as it is written, and the writer's copy only serves a resend.
-A deep writer history is paid for in the writer's process: Fast DDS walks it on every acknowledgement round
-(``WriterHistory::matches_change``, seen with perf), and with 1000 samples that took 3-5 ms of a middleware thread
-in every node about once a second. In real-time mode under SCHED_FIFO those bursts were the deadline misses
-(0.27 % of the periods, in trains a second apart; 0.04 % with 100), and a centring's normal-priority readers,
-asking for resends of up to 1000 samples, starved (94 % of the job's samples lost, 544 estimator pauses; with 100:
-none). 100 samples is 0.1 s of a 1 kHz stream: a reader that misses more than that loses them, and the recorder
-counts and reports the loss. Set-points and status are transient-local so that a node joining late gets the last
-one.
+queue: a sample delivered is in the reader's history, 1000 deep, and the writer's copy only serves a resend of one
+that did not get there (a reader whose process stalled past the shared-memory queue: a review's experiment with a 1
+kHz writer and a reader stopped by SIGSTOP lost nothing in 0.5 s, 60 samples in 0.65 s and 203 in 0.8 s with 100,
+none in 0.8 s with 1000). A deep writer history is paid for in the writer's process: Fast DDS walks it on every
+acknowledgement round (``WriterHistory::matches_change``, seen with perf), and with 1000 samples that took 3-5 ms of
+a middleware thread in every node about once a second. In real-time mode under SCHED_FIFO those bursts were the
+deadline misses (0.27 % of the periods, in trains a second apart; 0.04 % with 100), and a real-time centring's
+normal-priority readers, asking for resends of up to 1000 samples, starved (94 % of the job's timing samples lost,
+544 estimator pauses; with 100 and the job's timing readers best effort, most runs had none: docs/TRANSPORT.md). A
+reader that misses more than the last 100 samples loses them for good; the recorder counts and reports the loss.
+Set-points and status are transient-local so that a node joining late gets the last one.
 """
 
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy

@@ -205,7 +205,7 @@ class DeadbeatNode(Node):
         try:
             msg = handshake_cdr.read(data, handshake_cdr.decode_feedback, _slow_feedback)
         except handshake_cdr.CdrError as exc:
-            self.diag.reject("feedback rejected", f"unreadable feedback: {exc}")
+            self.diag.reject("feedback unreadable", f"not an AxisFeedback either reader knows: {exc}")
             return
         clock_step = self.step_clock.now()
         future = self.step_clock.from_the_future(msg.step, clock_step)

@@ -109,7 +109,7 @@ class LiveNode(Node):
                              read_only=True)
         requested = p.topic_names(
             "topics", "topics to serve; empty = every topic but hidden ones, /rosout and /parameter_events")
-        self.queue_depth = p.int("queue_depth", 100, 1, 100_000, "keep-last depth of each served subscription",
+        self.queue_depth = p.int("queue_depth", 1000, 1, 100_000, "keep-last depth of each served subscription",
                                  read_only=True)
         discovery_s = p.float("discovery_period_s", 0.5, 0.05, 60.0, "how often to look for new topics (s)",
                               read_only=True)

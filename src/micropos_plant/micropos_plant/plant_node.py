@@ -333,7 +333,7 @@ class PlantNode(Node):
         try:
             msg = handshake_cdr.read(data, handshake_cdr.decode_command, _slow_command)
         except handshake_cdr.CdrError as exc:
-            self.diag.reject("command rejected", f"axis {axis}: unreadable command: {exc}")
+            self.diag.reject("command unreadable", f"axis {axis}: not an AxisCommand either reader knows: {exc}")
             return
         u = msg.voltage
         if not math.isfinite(u):

@@ -136,8 +136,10 @@ def graph_speed(seconds: float, run_dir: Path, progress=None, record: bool = Tru
     if progress:
         progress(f"graph: {steps_per_s:.0f} steps/s; now the bare ping-pong")
     executor = os.environ.get("MICROPOS_EXECUTOR", "events")  # the nodes' executor (micropos_common.lifecycle)
-    pp, raw = (pingpong.measure_pingpong(seconds, executor=executor, reliability="reliable", depth=qos.STREAM_DEPTH,
-                                         payload=payload, fan_out=2) for payload in ("AxisFeedback", "AxisFeedbackCDR"))
+    # the graph's writers keep STREAM_WRITER_DEPTH (its readers more, which one message in flight never uses)
+    pp, raw = (pingpong.measure_pingpong(seconds, executor=executor, reliability="reliable",
+                                         depth=qos.STREAM_WRITER_DEPTH, payload=payload, fan_out=2)
+               for payload in ("AxisFeedback", "AxisFeedbackCDR"))
     rtps, raw_rtps = pp["round_trips_per_s"], raw["round_trips_per_s"]
     return {"seconds": seconds, "steps_per_s": steps_per_s, "real_time_factor": steps_per_s * 1e-3,
             "pingpong_round_trips_per_s": rtps, "ratio_to_pingpong": steps_per_s / rtps if rtps else float("nan"),
