@@ -265,6 +265,46 @@ def test_an_error_raised_by_a_ctrl_c_counts_as_the_ctrl_c(monkeypatch, capsys):
         cli.main(["--help"])
 
 
+def test_a_ctrl_c_that_lands_in_a_callback_counts_as_the_ctrl_c_and_prints_no_traceback(monkeypatch, capsys):
+    """A Ctrl-C whose KeyboardInterrupt is raised inside a weakref callback (seen once in CI: importlib's module-lock
+    callback, while the CLI imported its commands) cannot leave the callback: Python prints "Exception ignored in
+    ... Traceback ... KeyboardInterrupt" and goes on. The CLI takes it for the Ctrl-C (130, "interrupted") and prints
+    no traceback; a callback's other errors still reach Python's own hook."""
+    import weakref
+
+    from micropos_bringup.cli import main as cli
+
+    real_build_parser = cli.build_parser
+
+    class Lock:
+        pass
+
+    def build_parser_interrupted_in_a_callback():
+        lock = Lock()
+        ref = weakref.ref(lock, lambda _ref: (_ for _ in ()).throw(KeyboardInterrupt))
+        del lock                      # the callback runs here and raises: unraisable
+        assert ref() is None
+        return real_build_parser()
+
+    monkeypatch.setattr(cli, "build_parser", build_parser_interrupted_in_a_callback)
+    hook_before = sys.unraisablehook
+    assert cli.main(["--help"]) == 130
+    err = capsys.readouterr().err
+    assert err == "micropos: interrupted\n", err
+    assert sys.unraisablehook is hook_before          # the CLI's hook is gone with its main()
+
+    seen = []
+    monkeypatch.setattr(sys, "__unraisablehook__", seen.append)
+    cli.sys.unraisablehook = cli._note_interrupt_in_a_callback
+    try:
+        lock = Lock()
+        ref = weakref.ref(lock, lambda _ref: 1 / 0)
+        del lock
+    finally:
+        cli.sys.unraisablehook = hook_before
+    assert ref() is None and [u.exc_type for u in seen] == [ZeroDivisionError]
+
+
 _STUCK_IN_SHUTDOWN = """
 import signal, time
 from micropos_common.lifeline import release_stop_signals, watch

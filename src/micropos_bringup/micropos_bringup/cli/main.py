@@ -13,6 +13,7 @@ import os
 import re
 import signal
 import sys
+import threading
 
 # Sub-command modules, in the order --help lists them.
 COMMANDS = ("run_cmd", "node_cmd", "demo_cmd", "design_cmd", "roundness_cmd", "bag_cmd", "identify_cmd",
@@ -56,6 +57,28 @@ def build_parser() -> argparse.ArgumentParser:
 RESTORE_SIGINT_ENV = "MICROPOS_RESTORE_SIGINT"
 
 
+#: set when a Ctrl-C landed where Python cannot raise it (see :func:`_note_interrupt_in_a_callback`)
+INTERRUPTED_IN_A_CALLBACK = threading.Event()
+
+
+def _note_interrupt_in_a_callback(unraisable) -> None:
+    """``sys.unraisablehook``: a KeyboardInterrupt raised inside code Python cannot raise from (a weakref callback, a
+    finaliser; seen in importlib's module-lock callback while the CLI imported its commands) is noted, not printed as
+    "Exception ignored in ... Traceback ... KeyboardInterrupt", and :func:`main` takes it for the Ctrl-C it was.
+    Anything else goes to Python's own hook. (Re-raising the signal from here is no way out: its handler would run
+    inside this hook, which Python then reports in the same words.)"""
+    if issubclass(unraisable.exc_type, KeyboardInterrupt):
+        INTERRUPTED_IN_A_CALLBACK.set()
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+def _check_interrupted() -> None:
+    """Raise the KeyboardInterrupt a callback swallowed, if one did."""
+    if INTERRUPTED_IN_A_CALLBACK.is_set():
+        raise KeyboardInterrupt
+
+
 def _restore_sigint() -> None:
     """Ctrl-C raises KeyboardInterrupt again, if the wrapper ignored it for the interpreter's start only."""
     if os.environ.pop(RESTORE_SIGINT_ENV, None) == "1" and signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
@@ -63,14 +86,20 @@ def _restore_sigint() -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
+    previous_hook = sys.unraisablehook
+    INTERRUPTED_IN_A_CALLBACK.clear()
     try:
+        sys.unraisablehook = _note_interrupt_in_a_callback   # before Ctrl-C is back: it may land in a callback
         _restore_sigint()          # inside the try: a Ctrl-C from here on is "interrupted", exit 130
         parser = build_parser()   # imports every sub-command: a second or more, Ctrl-C may come here too
+        _check_interrupted()
         args = parser.parse_args(argv)
         if not getattr(args, "func", None):
             parser.print_help(sys.stderr)
             return 2
-        return int(args.func(args) or 0)
+        status = int(args.func(args) or 0)
+        _check_interrupted()
+        return status
     except KeyboardInterrupt:
         print("micropos: interrupted", file=sys.stderr)
         return 130
@@ -80,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
         # e.g. Ctrl-C inside a compiled module's import: pybind11 turns it into "ImportError: initialization failed"
         print("micropos: interrupted", file=sys.stderr)
         return 130
+    finally:
+        sys.unraisablehook = previous_hook
 
 
 def _raised_by_an_interrupt(exc: BaseException) -> bool:
