@@ -115,6 +115,7 @@ def test_a_client_watches_the_table_move_decoding_with_the_advertised_schemas(tm
         # the live node subscribes on demand: wait until the graph shows its readers (2 on the feedback: it and
         # the controller; the job's own is a third)
         assert job.spin_until(lambda: job.node.count_subscribers(topics.feedback_topic("x")) >= 3
+                              and job.node.count_subscribers(topics.command_topic("x")) >= 2
                               and job.node.count_subscribers(topics.PLANT_TRUTH) >= 1, 20.0)
         got: list = []
         # the job takes every step in twice (rclpy, the client): it paces the plant by the slower of the two, so
@@ -161,7 +162,14 @@ def test_a_client_watches_the_table_move_decoding_with_the_advertised_schemas(tm
     assert truth[0].x_position == pytest.approx(0.005, abs=1e-9)
     assert abs(truth[-1].x_position - 0.001) < 1e-6            # it moved 4 mm and settled on the set-point
     commands = by_topic[topics.command_topic("x")]
-    assert max(abs(c.voltage) for c in commands) > 1.0 and len(commands) >= steps - 1
+    assert max(abs(c.voltage) for c in commands) > 1.0
+    # every step's command from the first the client got on, in order, none twice (the plant waits for the readers
+    # of its own streams, not for a controller's writer to match the live node's reader: seen once in CI, the first
+    # 10 steps' commands went out before that match), and that match came within the first steps
+    got_steps = [c.step for c in commands]
+    first = got_steps[0]
+    assert first <= 20 and all(a < b for a, b in zip(got_steps, got_steps[1:], strict=False)), got_steps[:30]
+    assert set(range(first, steps)) <= set(got_steps), sorted(set(range(first, steps)) - set(got_steps))[:20]
 
 
 @requires_ros
