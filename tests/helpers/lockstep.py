@@ -82,7 +82,9 @@ class LockStepDriver:
         # The run may start without the answer reaching us: rmw_fastrtps gives a response up ("failed to send
         # response (timeout): client will not receive response") when the service's reply writer has not matched
         # this client's reader yet, though the request went through. The truth then shows the run going.
-        assert self.ros.spin_until(lambda: future.done() or len(self.truth) > before, 10.0), "no answer and no run"
+        # Bounded by the run's own timeout, not 10 s: a plant waiting for a consumer that never says READY starts after
+        # its readers_wait_s (10 s), and with the answer given up, the truth is then the first sign (seen once in CI).
+        assert self.ros.spin_until(lambda: future.done() or len(self.truth) > before, timeout_s), "no answer and no run"
         if future.done():
             assert future.result().accepted, future.result().message
         assert self.ros.spin_until(lambda: self.truth and self.truth[-1].step >= steps, timeout_s), \
